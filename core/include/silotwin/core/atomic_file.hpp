@@ -1,0 +1,17 @@
+// Atomic file output: write to a temporary file beside the target, fsync, then rename over it, so
+// that an interrupted run never leaves a half-written result and the previous file survives.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace silotwin {
+
+// "<path>.tmp-<pid>" in the same directory (rename must not cross file systems).
+std::filesystem::path TempPathFor(const std::filesystem::path& path);
+// fsyncs `temp` and renames it to `path`; RunError naming `path` on failure.
+void CommitTempFile(const std::filesystem::path& temp, const std::filesystem::path& path);
+// Writes `content` to `path` atomically.
+void WriteFileAtomically(const std::filesystem::path& path, const std::string& content);
+
+}  // namespace silotwin

@@ -1,0 +1,207 @@
+#include "silotwin/core/toml_reader.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "silotwin/core/error.hpp"
+
+namespace silotwin {
+
+NumberRule Positive() { return {[](double x) { return x > 0; }, "must be > 0"}; }
+NumberRule NonNegative() { return {[](double x) { return x >= 0; }, "must be >= 0"}; }
+NumberRule InRange(double lo, double hi) {
+  return {[lo, hi](double x) { return x >= lo && x <= hi; },
+          fmt::format("must be between {:g} and {:g}", lo, hi)};
+}
+NumberRule InOpenRange(double lo, double hi) {
+  return {[lo, hi](double x) { return x > lo && x < hi; },
+          fmt::format("must be strictly between {:g} and {:g}", lo, hi)};
+}
+
+std::string ReadTextFile(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open file for reading", file.string()));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw InputError(fmt::format("{}: read error", file.string()));
+  return text.str();
+}
+
+// ---- TomlDocument --------------------------------------------------------------------------------
+
+TomlDocument::TomlDocument(std::string text, std::string source)
+    : text_(std::move(text)), source_(std::move(source)) {
+  try {
+    table_ = toml::parse(text_, source_);
+  } catch (const toml::parse_error& e) {
+    throw InputError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_,
+                                 e.source().begin.line, e.source().begin.column,
+                                 e.description()));
+  }
+}
+
+TomlDocument TomlDocument::FromFile(const std::filesystem::path& file) {
+  return TomlDocument(ReadTextFile(file), file.string());
+}
+
+namespace {
+// Walks every leaf key of `table` in document order (tables recurse, arrays count as one leaf).
+void CollectKeys(const toml::table& table, const std::string& prefix,
+                 std::vector<std::pair<std::string, toml::source_position>>& out) {
+  for (const auto& [key, node] : table) {
+    std::string dotted = prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
+    if (const auto* sub = node.as_table()) {
+      if (sub->empty()) out.emplace_back(dotted, node.source().begin);
+      CollectKeys(*sub, dotted, out);
+    } else {
+      out.emplace_back(dotted, node.source().begin);
+    }
+  }
+}
+}  // namespace
+
+void TomlDocument::finish() const {
+  std::vector<std::pair<std::string, toml::source_position>> keys;
+  CollectKeys(table_, "", keys);
+  std::sort(keys.begin(), keys.end(), [](const auto& a, const auto& b) {
+    return a.second.line != b.second.line ? a.second.line < b.second.line
+                                          : a.second.column < b.second.column;
+  });
+  for (const auto& [dotted, pos] : keys) {
+    if (read_.count(dotted)) continue;
+    // A table that was read as a whole (an empty table) counts as read too.
+    const auto dot = dotted.rfind('.');
+    const std::string table = dot == std::string::npos ? "" : dotted.substr(0, dot);
+    const std::string key = dot == std::string::npos ? dotted : dotted.substr(dot + 1);
+    const bool table_known = table.empty() || read_.count(table);
+    throw InputError(fmt::format(
+        "{}:{}: {}{}: unknown {} (check the spelling; silotwin never ignores a key)", source_,
+        pos.line, table.empty() ? "" : "[" + table + "] ", key,
+        table_known ? "key" : "table or key"));
+  }
+}
+
+// ---- TomlSection ---------------------------------------------------------------------------------
+
+std::string TomlSection::where(std::string_view key) const {
+  return fmt::format("{}: {}{}", doc_->source(), path_.empty() ? "" : "[" + path_ + "] ", key);
+}
+
+void TomlSection::fail(std::string_view key, std::string_view rule) const {
+  throw InputError(fmt::format("{}: {}", where(key), rule));
+}
+
+const toml::node* TomlSection::lookup(std::string_view key) const {
+  const toml::node* node = table_->get(key);
+  if (node) doc_->mark_read(path_.empty() ? std::string(key) : path_ + "." + std::string(key));
+  return node;
+}
+
+bool TomlSection::has(std::string_view key) const { return table_->contains(key); }
+
+namespace {
+void Check(const TomlSection& s, std::string_view key, double x,
+           std::initializer_list<NumberRule> rules) {
+  if (!std::isfinite(x)) s.fail(key, fmt::format("must be a finite number (got {})", x));
+  for (const auto& rule : rules)
+    if (!rule.accepts(x)) s.fail(key, fmt::format("{} (got {:g})", rule.describe, x));
+}
+}  // namespace
+
+std::optional<double> TomlSection::optional_number(std::string_view key,
+                                                   std::initializer_list<NumberRule> rules) const {
+  const toml::node* node = lookup(key);
+  if (!node) return std::nullopt;
+  double x = 0;
+  if (const auto* f = node->as_floating_point()) {
+    x = f->get();
+  } else if (const auto* i = node->as_integer()) {
+    x = static_cast<double>(i->get());
+  } else {
+    fail(key, fmt::format("must be a number (got a {})", toml::impl::node_type_friendly_names[
+                                                               static_cast<int>(node->type())]));
+  }
+  Check(*this, key, x, rules);
+  return x;
+}
+
+double TomlSection::number(std::string_view key, std::initializer_list<NumberRule> rules) const {
+  auto x = optional_number(key, rules);
+  if (!x) fail(key, "missing (required)");
+  return *x;
+}
+
+double TomlSection::number_or(std::string_view key, double fallback,
+                              std::initializer_list<NumberRule> rules) const {
+  return optional_number(key, rules).value_or(fallback);
+}
+
+std::optional<long long> TomlSection::optional_integer(std::string_view key, long long lo,
+                                                       long long hi) const {
+  const toml::node* node = lookup(key);
+  if (!node) return std::nullopt;
+  const auto* i = node->as_integer();
+  if (!i) fail(key, "must be an integer");
+  const long long v = i->get();
+  if (v < lo || v > hi) fail(key, fmt::format("must be between {} and {} (got {})", lo, hi, v));
+  return v;
+}
+
+long long TomlSection::integer(std::string_view key, long long lo, long long hi) const {
+  auto v = optional_integer(key, lo, hi);
+  if (!v) fail(key, "missing (required)");
+  return *v;
+}
+
+std::optional<std::string> TomlSection::optional_string(std::string_view key) const {
+  const toml::node* node = lookup(key);
+  if (!node) return std::nullopt;
+  const auto* s = node->as_string();
+  if (!s) fail(key, "must be a string");
+  return s->get();
+}
+
+std::string TomlSection::string(std::string_view key) const {
+  auto s = optional_string(key);
+  if (!s) fail(key, "missing (required)");
+  return *s;
+}
+
+std::string TomlSection::choice(std::string_view key, const std::vector<std::string>& choices,
+                                std::optional<std::string> fallback) const {
+  auto s = optional_string(key);
+  if (!s) {
+    if (fallback) return *fallback;
+    fail(key, "missing (required)");
+  }
+  for (const auto& c : choices)
+    if (*s == c) return *s;
+  fail(key, fmt::format("must be one of {} (got \"{}\")", fmt::join(choices, ", "), *s));
+}
+
+std::optional<bool> TomlSection::optional_bool(std::string_view key) const {
+  const toml::node* node = lookup(key);
+  if (!node) return std::nullopt;
+  const auto* b = node->as_boolean();
+  if (!b) fail(key, "must be true or false");
+  return b->get();
+}
+
+std::optional<TomlSection> TomlSection::optional_table(std::string_view key) const {
+  const toml::node* node = lookup(key);
+  if (!node) return std::nullopt;
+  const auto* t = node->as_table();
+  if (!t) fail(key, "must be a table");
+  return TomlSection(doc_, t, path_.empty() ? std::string(key) : path_ + "." + std::string(key));
+}
+
+TomlSection TomlSection::table(std::string_view key) const {
+  auto t = optional_table(key);
+  if (!t) fail(key, "missing table (required)");
+  return *t;
+}
+
+}  // namespace silotwin

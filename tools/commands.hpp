@@ -1,0 +1,15 @@
+// The silotwin subcommands. Each Setup* declares its options and help on `cmd` and returns the
+// function that runs it once the command line is parsed; that function returns the exit status.
+#pragma once
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace silotwin::cli {
+
+using CommandRunner = std::function<int()>;
+
+CommandRunner SetupCheck(CLI::App& cmd);
+
+}  // namespace silotwin::cli
