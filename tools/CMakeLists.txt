@@ -1,3 +1,4 @@
-# The silotwin executable: one file per subcommand, the table of subcommands in silotwin.cpp.
-add_executable(silotwin silotwin.cpp check.cpp)
+# The silotwin executable: one file per subcommand (registered in the table in silotwin.cpp).
+add_executable(silotwin silotwin.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog)
+target_sources(silotwin PRIVATE check.cpp)

@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
   std::vector<std::pair<CLI::App*, CommandRunner>> runners;
   for (const auto& sub : kSubcommands) {
     CLI::App* cmd = app.add_subcommand(sub.name, sub.summary);
-    cmd->fallthrough();  // --quiet may follow the subcommand
+    if (sub.setup) cmd->fallthrough();  // --quiet may follow the subcommand
     runners.emplace_back(cmd, sub.setup ? sub.setup(*cmd) : NotBuilt(*cmd));
   }
 
