@@ -9,6 +9,7 @@ configure_file(src/version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
 
 add_library(silotwin_core
   src/atomic_file.cpp
+  src/calibration_file.cpp
   src/experiment.cpp
   src/hdf5.cpp
   src/progress.cpp

@@ -1,0 +1,116 @@
+#include "silotwin/core/calibration_file.hpp"
+
+#include <fmt/format.h>
+
+#include "silotwin/core/error.hpp"
+#include "silotwin/core/hdf5.hpp"
+
+namespace silotwin {
+
+void WriteCalibration(const std::filesystem::path& file, const CalibrationResult& r) {
+  const std::size_t n = r.parameters.size();
+  if (r.correlation.size() != n * n)
+    throw RunError(fmt::format("{}: correlation has {} entries for {} parameters", file.string(),
+                               r.correlation.size(), n));
+  r.history.validate();
+  auto h5file = h5::H5File::Create(file);
+  const h5::Group root = h5file.root();
+  root.set_attr("silotwin_format", "calibration");
+  root.set_attr("format_version", 1.0);
+  for (const auto& [k, v] : r.info) root.set_attr(k, v);
+  for (const auto& [k, v] : r.numbers) root.set_attr(k, v);
+
+  const h5::Group params = root.create_group("parameters");
+  std::string order;
+  for (const auto& p : r.parameters) {
+    const h5::Group g = params.create_group(p.name);
+    g.set_attr("unit", p.unit);
+    g.set_attr("value", p.value);
+    g.set_attr("std_error", p.std_error);
+    g.set_attr("start", p.start);
+    g.set_attr("lower", p.lower);
+    g.set_attr("upper", p.upper);
+    g.set_attr("identifiable", p.identifiable ? 1.0 : 0.0);
+    g.set_attr("note", p.note);
+    order += (order.empty() ? "" : ",") + p.name;
+  }
+  root.set_attr("parameter_order", order);
+  root.write_matrix("correlation", r.correlation, n, n);
+
+  const h5::Group history = root.create_group("history");
+  for (const auto& c : r.history.columns) {
+    history.write(c.name, c.values);
+    history.set_attr("units", c.unit, c.name);
+    history.set_attr("description", c.description, c.name);
+  }
+  const h5::Group residuals = root.create_group("residuals");
+  for (const auto& res : r.residuals) {
+    const h5::Group g = residuals.create_group(res.run);
+    g.set_attr("rms", res.rms);
+    g.set_attr("max_rel", res.max_rel);
+    g.set_attr("n_points", res.n_points);
+  }
+  const h5::Group files = root.create_group("files");
+  for (const auto& [name, text] : r.files) files.write_string(name, text);
+  h5file.commit();
+}
+
+CalibrationResult ReadCalibration(const std::filesystem::path& file) {
+  auto h5file = h5::H5File::Open(file);
+  const h5::Group root = h5file.root();
+  const auto format = root.string_attr("silotwin_format");
+  if (!format || *format != "calibration")
+    throw InputError(fmt::format("{}: not a silotwin calibration file (no silotwin_format = "
+                                 "\"calibration\" attribute)",
+                                 file.string()));
+  CalibrationResult r;
+  try {
+    r.info = root.string_attrs();
+    r.numbers = root.double_attrs();
+    r.info.erase("silotwin_format");
+    r.info.erase("parameter_order");
+    r.numbers.erase("format_version");
+    const h5::Group params = root.open_group("parameters");
+    for (const auto& name : params.children()) {
+      const h5::Group g = params.open_group(name);
+      FittedParameter p;
+      p.name = name;
+      p.unit = g.string_attr("unit").value_or("1");
+      p.value = g.double_attr("value").value_or(0);
+      p.std_error = g.double_attr("std_error").value_or(0);
+      p.start = g.double_attr("start").value_or(0);
+      p.lower = g.double_attr("lower").value_or(0);
+      p.upper = g.double_attr("upper").value_or(0);
+      p.identifiable = g.double_attr("identifiable").value_or(1) != 0;
+      p.note = g.string_attr("note").value_or("");
+      r.parameters.push_back(p);
+    }
+    std::size_t rows = 0, cols = 0;
+    r.correlation = root.read_matrix("correlation", rows, cols);
+    if (r.parameters.empty()) r.correlation.clear();
+    else if (rows != r.parameters.size() || cols != r.parameters.size())
+      throw InputError(fmt::format("correlation is {}x{} for {} parameters", rows, cols,
+                                   r.parameters.size()));
+    const h5::Group history = root.open_group("history");
+    r.history.name = "history";
+    r.history.kind = "calibration_history";
+    for (const auto& c : history.children())
+      r.history.add(c, history.read_doubles(c), history.string_attr("description", c).value_or(""),
+                    history.string_attr("units", c).value_or(""));
+    r.history.validate();
+    const h5::Group residuals = root.open_group("residuals");
+    for (const auto& run : residuals.children()) {
+      const h5::Group g = residuals.open_group(run);
+      r.residuals.push_back(RunResidual{run, g.double_attr("rms").value_or(0),
+                                        g.double_attr("max_rel").value_or(0),
+                                        g.double_attr("n_points").value_or(0)});
+    }
+    const h5::Group files = root.open_group("files");
+    for (const auto& name : files.children()) r.files[name] = files.read_string(name);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {}", file.string(), e.what()));
+  }
+  return r;
+}
+
+}  // namespace silotwin
