@@ -8,6 +8,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL 3 REQUIRED COMPONENTS Crypto)  # SHA-256 of report inputs
 find_package(Threads REQUIRED)
 if(SILOTWIN_OPENMP)
   find_package(OpenMP REQUIRED COMPONENTS CXX)

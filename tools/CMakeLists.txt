@@ -2,3 +2,6 @@
 add_executable(silotwin silotwin.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog)
 target_sources(silotwin PRIVATE check.cpp)
+add_subdirectory(report)  # silotwin_report and its plotly.js asset
+target_sources(silotwin PRIVATE report.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_report)

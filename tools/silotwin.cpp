@@ -33,7 +33,8 @@ const Subcommand kSubcommands[] = {
     {"simulate", "replay an experiment in the DEM engine (scene file -> time series)", nullptr},
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres", nullptr},
     {"fit", "fit Beverloo or the dissipation master curve to runs", nullptr},
-    {"report", "write the HTML report: experiment and simulation side by side", nullptr},
+    {"report", "write the HTML report: experiment and simulation side by side",
+     silotwin::cli::SetupReport},
     {"render", "render synthetic experiment videos with exact ground truth", nullptr},
 };
 

@@ -1,0 +1,72 @@
+// The HTML report: experiment and simulation side by side, in one self-contained page.
+//
+// AnalyseReport turns checked inputs into numbers and charts: every curve reduced onto shared
+// height bins (curves.hpp), measured repeats as mean and spread, each simulation compared with its
+// measured condition over the flowing part (RMS and maximum relative difference of Q, discharge
+// time), the dissipation master curve fitted over the simulations, and the calibration's
+// parameters and history. A chart that the inputs cannot give is kept with a note saying why.
+// RenderReportHtml writes the page with the plotting library (plotly.js) inlined, so it opens
+// offline; each chart saves as SVG from its toolbar.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "silotwin/report/curves.hpp"
+#include "silotwin/report/inputs.hpp"
+#include "silotwin/report/master_curve.hpp"
+
+namespace silotwin::report {
+
+// One plotly chart: traces and layout as plotly.js takes them. An empty `data` means not drawn,
+// and `missing` says why.
+struct Figure {
+  std::string id;
+  std::string section;
+  std::string title;
+  std::string caption;
+  nlohmann::json data = nlohmann::json::array();
+  nlohmann::json layout = nlohmann::json::object();
+  std::string missing;
+  bool drawn() const { return !data.empty(); }
+};
+
+// A simulation against the measured condition of its apparatus and overweight.
+struct Comparison {
+  std::string simulated;  // run label
+  std::string measured;   // condition label
+  FlowingSpan span;       // the common flowing part, over which the figures below are taken
+  FlowComparison flow;
+  // Time to discharge from span.h_top_mm to span.h_bottom_mm: mean and sample std over the
+  // measured repeats that have t_s (std NaN for one repeat), and the simulation's.
+  std::optional<double> measured_time_s;
+  double measured_time_std_s = 0;
+  int measured_time_repeats = 0;
+  std::optional<double> simulated_time_s;
+};
+
+struct ReportAnalysis {
+  HeightBins bins;
+  std::vector<Comparison> comparisons;
+  std::optional<MasterCurveFit> master_curve;
+  std::string master_curve_runs;  // which runs went into the fit, or why there is none
+  std::vector<Figure> figures;
+  std::vector<std::string> warnings;  // shown at the top of the page
+};
+
+ReportAnalysis AnalyseReport(const ReportInputs& inputs);
+
+// The page. `plotly_js` is the minified library's text, inlined verbatim.
+std::string RenderReportHtml(const ReportInputs& inputs, const ReportAnalysis& analysis,
+                             const std::string& plotly_js);
+
+// Where the plotly.js bundle is: `explicit_path` if given, else $SILOTWIN_PLOTLY_JS, else
+// <dir of the running executable>/../share/silotwin/plotly-basic.min.js (where the build copies it
+// from tools/report/node_modules). RunError listing the places looked in if none exists.
+std::filesystem::path FindPlotlyJs(const std::optional<std::filesystem::path>& explicit_path);
+
+}  // namespace silotwin::report
