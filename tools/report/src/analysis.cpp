@@ -40,6 +40,12 @@ Style StyleOf(std::size_t series) {
   return {kColours[series % std::size(kColours)], kMarkers[series % std::size(kMarkers)]};
 }
 
+// "#RRGGBB" -> "rgba(r,g,b,alpha)": a band in the colour of the series it belongs to.
+std::string Translucent(const std::string& hex, double alpha) {
+  const auto channel = [&](std::size_t at) { return std::stoi(hex.substr(at, 2), nullptr, 16); };
+  return fmt::format("rgba({},{},{},{:g})", channel(1), channel(3), channel(5), alpha);
+}
+
 // Six significant digits are plenty on a chart and keep the page small; non-finite -> null (a gap).
 json Value(double v) {
   if (!std::isfinite(v)) return nullptr;
@@ -98,13 +104,16 @@ json MeasuredTrace(const std::string& name, const Style& s, const std::vector<do
 json SimulatedTrace(const std::string& name, const Style& s, const std::vector<double>& x,
                     const std::vector<double>& y) {
   const auto rows = Thin(FiniteRows({&x, &y}));
-  return {{"type", "scatter"},
-          {"mode", "lines+markers"},
-          {"name", name},
-          {"x", Values(Pick(x, rows))},
-          {"y", Values(Pick(y, rows))},
-          {"line", {{"color", s.colour}, {"width", 2}}},
-          {"marker", {{"color", s.colour}, {"symbol", s.marker + "-open"}, {"size", 7}}}};
+  return {
+      {"type", "scatter"},
+      {"mode", "lines+markers"},
+      {"name", name},
+      {"x", Values(Pick(x, rows))},
+      {"y", Values(Pick(y, rows))},
+      {"line", {{"color", s.colour}, {"width", 2}}},
+      // Markers name the run in grey print too; 40 are enough for that on a dense line.
+      {"marker",
+       {{"color", s.colour}, {"symbol", s.marker + "-open"}, {"size", 7}, {"maxdisplayed", 40}}}};
 }
 
 json ReferenceLine(const std::string& name, double x0, double x1, double y, const char* dash) {
@@ -126,9 +135,15 @@ json Layout(const std::string& x_title, const std::string& y_title) {
   return {{"xaxis", Axis(x_title)},
           {"yaxis", Axis(y_title)},
           {"font", {{"family", "Helvetica, Arial, sans-serif"}, {"size", 15}, {"color", "#222"}}},
+          // Above the plot, so the plot keeps the page's width however long the run names are.
           {"legend",
-           {{"bgcolor", "rgba(255,255,255,0.85)"}, {"bordercolor", "#ccc"}, {"borderwidth", 1}}},
-          {"margin", {{"l", 80}, {"r", 30}, {"t", 20}, {"b", 65}}},
+           {{"orientation", "h"},
+            {"x", 0},
+            {"xanchor", "left"},
+            {"y", 1.02},
+            {"yanchor", "bottom"},
+            {"font", {{"size", 14}}}}},
+          {"margin", {{"l", 80}, {"r", 30}, {"t", 30}, {"b", 65}}},
           {"hovermode", "closest"},
           {"plot_bgcolor", "white"},
           {"paper_bgcolor", "white"}};
@@ -276,12 +291,20 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
     Comparison cmp;
     cmp.simulated = sim.label;
     cmp.measured = match->label;
-    cmp.span = *span;
     cmp.flow = CompareFlow(a.bins, conditions[c].Q.mean, simulations[s].Q, *span);
+    if (cmp.flow.bins_compared == 0) {
+      a.warnings.push_back(
+          fmt::format("Simulation {} and {} share no height bin with data on both "
+                      "inside their common flowing part: not compared.",
+                      sim.label, match->label));
+      continue;
+    }
+    cmp.span = {cmp.flow.h_bottom_mm, cmp.flow.h_top_mm};
     auto discharge_time = [&](const ReportRun& r) -> std::optional<double> {
       const auto& t = r.run.at("t_s").values;
       const auto& h = r.run.at("h_mm").values;
-      auto top = TimeAtHeight(t, h, span->h_top_mm), bottom = TimeAtHeight(t, h, span->h_bottom_mm);
+      auto top = TimeAtHeight(t, h, cmp.span.h_top_mm);
+      auto bottom = TimeAtHeight(t, h, cmp.span.h_bottom_mm);
       if (!top || !bottom) return std::nullopt;
       return *bottom - *top;
     };
@@ -367,7 +390,8 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
           dt = std::min(dt, (t.back() - t.front()) / static_cast<double>(t.size() - 1));
       }
       if (!std::isfinite(dt)) dt = 1;
-      const double step = std::max(dt, (t_hi - t_lo) / 150.0);
+      // About 50 points: error bars stay apart (a mean every video frame would be a smear).
+      const double step = std::max(dt, (t_hi - t_lo) / 50.0);
       std::vector<double> grid;
       for (double t = t_lo; t <= t_hi + 1e-9 * step; t += step) grid.push_back(t);
       std::vector<std::vector<double>> heights;
@@ -438,9 +462,12 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
       const ReportRun& r = in.simulated[s];
       const std::vector<double> w = ScaledDissipation(r);
       if (w.empty()) continue;
-      const std::vector<double> wb = BinMeans(a.bins, r.run.at("h_mm").values, w);
-      std::vector<double> x(centers.size());
-      for (std::size_t i = 0; i < x.size(); ++i) x[i] = centers[i] / r.experiment.silo.diameter_mm;
+      const auto& h = r.run.at("h_mm").values;
+      const std::vector<double> wb = BinMeans(a.bins, h, w);
+      // At the mean height of each bin's samples, not its centre: W_D* is linear in h, so the
+      // fitted constants then carry no binning error however unevenly a bin is sampled.
+      std::vector<double> x = BinMeans(a.bins, h, h);
+      for (double& v : x) v /= r.experiment.silo.diameter_mm;
       f.data.push_back(
           SimulatedTrace(SimulationLegend(r, mixed), StyleOf(simulations[s].style), x, wb));
       f.data.back()["mode"] = "markers";
@@ -518,14 +545,15 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
       if (x.size() < 2) continue;
       std::vector<double> px = x, py = upper;
       for (std::size_t k = x.size(); k-- > 0;) px.push_back(x[k]), py.push_back(-upper[k]);
+      const std::string fill = Translucent(StyleOf(conditions[c].style).colour, 0.18);
       f.data.push_back({{"type", "scatter"},
                         {"mode", "lines"},
                         {"fill", "toself"},
                         {"name", fmt::format("spread of {}", cmp.measured)},
                         {"x", Values(px)},
                         {"y", Values(py)},
-                        {"line", {{"width", 0}, {"color", "rgba(120,120,120,0.25)"}}},
-                        {"fillcolor", "rgba(120,120,120,0.22)"},
+                        {"line", {{"width", 0}, {"color", fill}}},
+                        {"fillcolor", fill},
                         {"hoverinfo", "skip"}});
     }
     for (const auto& cmp : a.comparisons) {

@@ -112,6 +112,7 @@ std::optional<double> TimeAtHeight(std::span<const double> t_s, std::span<const 
       previous = k;
       continue;
     }
+    if (h_mm[k] == h_target_mm) return t_s[k];
     if (!previous) return std::nullopt;  // starts below the target: it never falls to it
     const double h0 = h_mm[*previous], h1 = h_mm[k];
     const double t0 = t_s[*previous], t1 = t_s[k];
@@ -134,7 +135,8 @@ FlowComparison CompareFlow(const HeightBins& bins, const std::vector<double>& Q_
     c.relative[i] = r;
     squares += r * r;
     c.max_abs_relative = std::max(c.max_abs_relative, std::abs(r));
-    ++c.bins_compared;
+    if (c.bins_compared++ == 0) c.h_bottom_mm = lo;
+    c.h_top_mm = lo + bins.width_mm;
   }
   if (c.bins_compared > 0)
     c.rms_relative = std::sqrt(squares / static_cast<double>(c.bins_compared));

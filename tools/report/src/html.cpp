@@ -187,7 +187,9 @@ void Setup(Page& p, const ReportInputs& in) {
     }
   p.raw("<table>\n");
   std::vector<std::string> header = {"experiment"};
-  for (const auto& e : experiments) header.push_back(e.first->name);
+  for (const auto& e : experiments)
+    header.push_back(
+        fmt::format("{}, {:g} g overweight", e.first->name, e.first->piston.overweight_g));
   p.row(header, true);
   auto line = [&](const std::string& what, auto value) {
     std::vector<std::string> cells = {what};
@@ -215,13 +217,11 @@ void Setup(Page& p, const ReportInputs& in) {
                        e.beverloo.k);
   });
   line("piston load (Pa)", [](const Experiment& e) { return Number(e.piston_pressure_Pa()); });
-  line("runs", [](const Experiment&) { return std::string(); });
+  std::vector<std::string> run_cells = {"runs"};
+  for (const auto& e : experiments)
+    run_cells.push_back(fmt::format("{}", fmt::join(e.second, ", ")));
+  p.row(run_cells);
   p.raw("</table>\n");
-  for (const auto& [e, runs] : experiments)
-    p.tag("p",
-          fmt::format("{} (SHA-256 {}): {}", e->name, Sha256Hex(e->source_text),
-                      fmt::join(runs, ", ")),
-          "class=\"meta\"");
 
   // The stored files verbatim, each distinct text once.
   std::map<std::string, std::pair<std::string, std::vector<std::string>>> texts;  // hash -> text
@@ -331,7 +331,7 @@ void ProvenanceSection(Page& p, const ReportInputs& in) {
         true);
   auto info = [](const Run& r, const char* key) {
     auto it = r.info.find(key);
-    return it == r.info.end() ? std::string("–") : it->second;
+    return it == r.info.end() || it->second.empty() ? std::string("–") : it->second;
   };
   for (const auto* runs : {&in.measured, &in.simulated})
     for (const auto& r : *runs) {

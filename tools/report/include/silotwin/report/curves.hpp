@@ -55,7 +55,8 @@ std::optional<FlowingSpan> FindFlowingSpan(std::span<const double> h_mm,
 std::optional<FlowingSpan> Intersect(const FlowingSpan& a, const FlowingSpan& b);
 
 // The first time the column height falls to h_target (linear between the two samples that
-// bracket it); nullopt if it never does, or if the first sample is already below it.
+// bracket it, or a sample exactly at it); nullopt if it never does, or if the first sample is
+// already below it.
 std::optional<double> TimeAtHeight(std::span<const double> t_s, std::span<const double> h_mm,
                                    double h_target_mm);
 
@@ -66,6 +67,10 @@ struct FlowComparison {
   std::size_t bins_compared = 0;
   double rms_relative = 0;      // sqrt(mean(relative^2)) over the compared bins
   double max_abs_relative = 0;  // max |relative| over the compared bins
+  // The heights the compared bins cover, from the lower edge of the lowest to the upper edge of
+  // the highest (0, 0 if none is compared).
+  double h_bottom_mm = 0;
+  double h_top_mm = 0;
 };
 FlowComparison CompareFlow(const HeightBins& bins, const std::vector<double>& Q_measured,
                            const std::vector<double>& Q_simulated, const FlowingSpan& span);

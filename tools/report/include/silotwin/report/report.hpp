@@ -39,7 +39,8 @@ struct Figure {
 struct Comparison {
   std::string simulated;  // run label
   std::string measured;   // condition label
-  FlowingSpan span;       // the common flowing part, over which the figures below are taken
+  FlowingSpan span;       // the compared bins (inside the common flowing part): figures below
+                          // are taken over it
   FlowComparison flow;
   // Time to discharge from span.h_top_mm to span.h_bottom_mm: mean and sample std over the
   // measured repeats that have t_s (std NaN for one repeat), and the simulation's.
