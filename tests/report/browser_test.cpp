@@ -95,8 +95,15 @@ document.addEventListener('DOMContentLoaded', function () {
                         xtitle: (div.querySelector('.g-xtitle') || {}).textContent || '',
                         ytitle: (div.querySelector('.g-ytitle') || {}).textContent || ''};
     });
-    done({ready: true, charts: charts, height: document.body.scrollHeight});
-  }, function (e) { done({ready: false, failure: String(e)}); });
+    // The vector export the toolbar's camera button makes, for one chart.
+    return Plotly.toImage('q-vs-h', {format: 'svg', width: 960, height: 560}).then(function (url) {
+      var svg = decodeURIComponent(url.substring(url.indexOf(',') + 1));
+      done({ready: true, charts: charts, height: document.body.scrollHeight,
+            svg: {type: url.substring(0, url.indexOf(',')), length: svg.length,
+                  paths: (svg.match(/<path/g) || []).length,
+                  has_axis_title: svg.indexOf('flow rate Q') >= 0}});
+    });
+  }).catch(function (e) { done({ready: false, failure: String(e)}); });
 });
 </script>
 )js";
@@ -201,6 +208,10 @@ TEST_F(BrowserTest, SampleReportRendersEveryChartWithItsSeries) {
     EXPECT_NE(c["ytitle"].get<std::string>(), "");
   }
   EXPECT_NE(charts["q-vs-h"]["ytitle"].get<std::string>().find("grains/s"), std::string::npos);
+  // SVG export: a vector image with the chart's paths and its axis title as text.
+  EXPECT_EQ(result["svg"]["type"], "data:image/svg+xml") << result["svg"].dump();
+  EXPECT_GT(result["svg"]["paths"].get<int>(), 10);
+  EXPECT_TRUE(result["svg"]["has_axis_title"].get<bool>());
   std::cout << "page height " << result["height"] << " px\n";
 
   // The screenshot (PNG: signature, then the IHDR width and height).
