@@ -604,6 +604,15 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
     if (f.layout.empty()) f.layout = Layout("evaluation", "cost");
     a.figures.push_back(std::move(f));
   }
+
+  // The page's order: the flow curves and their residual first (is the twin right?), then what
+  // only the simulation knows, then the calibration.
+  const std::vector<std::string> order = {"q-vs-h", "h-vs-t",  "residual",        "p-bottom",
+                                          "p-mean", "wd-star", "calibration-cost"};
+  std::stable_sort(a.figures.begin(), a.figures.end(), [&](const Figure& x, const Figure& y) {
+    return std::find(order.begin(), order.end(), x.id) <
+           std::find(order.begin(), order.end(), y.id);
+  });
   return a;
 }
 

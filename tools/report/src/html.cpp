@@ -211,12 +211,12 @@ void Setup(Page& p, const ReportInputs& in) {
   line("piston mass (g)", [](const Experiment& e) { return Number(e.piston.mass_g); });
   line("overweight (g)", [](const Experiment& e) { return Number(e.piston.overweight_g); });
   line("ρ_b/m (grains/m³)", [](const Experiment& e) { return Number(e.number_density_per_m3()); });
-  line("grains per mm of column", [](const Experiment& e) { return Number(e.grains_per_mm()); });
+  line("grains per mm of column", [](const Experiment& e) { return Number(e.grains_per_mm(), 5); });
   line("Beverloo Q (grains/s)", [](const Experiment& e) {
-    return fmt::format("{} (C {:g}, k {:g})", Number(e.beverloo_flow_per_s()), e.beverloo.C,
+    return fmt::format("{} (C {:g}, k {:g})", Number(e.beverloo_flow_per_s(), 5), e.beverloo.C,
                        e.beverloo.k);
   });
-  line("piston load (Pa)", [](const Experiment& e) { return Number(e.piston_pressure_Pa()); });
+  line("piston load (Pa)", [](const Experiment& e) { return Number(e.piston_pressure_Pa(), 5); });
   std::vector<std::string> run_cells = {"runs"};
   for (const auto& e : experiments)
     run_cells.push_back(fmt::format("{}", fmt::join(e.second, ", ")));
