@@ -2,6 +2,10 @@
 add_library(silotwin_flags INTERFACE)
 target_compile_options(silotwin_flags INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
                        -Wno-sign-conversion -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual)
+# GCC 12 reports false -Wrestrict positives inside libstdc++'s std::string at -O3 (GCC bug 105329).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(silotwin_flags INTERFACE -Wno-restrict)
+endif()
 if(SILOTWIN_WERROR)
   target_compile_options(silotwin_flags INTERFACE -Werror)
 endif()
@@ -17,4 +21,7 @@ if(SILOTWIN_SANITIZE)
   target_compile_options(silotwin_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
                          -fno-sanitize-recover=undefined)
   target_link_options(silotwin_flags INTERFACE -fsanitize=address,undefined)
+  # ASan's instrumentation makes GCC's -Wmaybe-uninitialized report libstdc++ internals (std::function
+  # inside std::regex) that are initialised; the sanitizers themselves check the real thing.
+  target_compile_options(silotwin_flags INTERFACE -Wno-maybe-uninitialized)
 endif()

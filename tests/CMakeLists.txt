@@ -6,6 +6,7 @@ function(silotwin_add_tests name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main silotwin_flags)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_FUNCTION_LIST_DIR})  # support/*.hpp
   target_compile_definitions(${name} PRIVATE
     SILOTWIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SILOTWIN_BINARY="$<TARGET_FILE:silotwin>")

@@ -5,9 +5,9 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
 
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
@@ -42,9 +42,10 @@ CommandRunner NotBuilt(CLI::App& cmd) {
   cmd.footer("This subcommand is not built in this version of silotwin.");
   const std::string name = cmd.get_name();
   return [name]() {
-    spdlog::error("'{}' is not built in this version of silotwin ({}); see the README for what "
-                  "is available",
-                  name, silotwin::Version());
+    spdlog::error(
+        "'{}' is not built in this version of silotwin ({}); see the README for what "
+        "is available",
+        name, silotwin::Version());
     return silotwin::kExitBadInput;
   };
 }
@@ -57,8 +58,9 @@ int main(int argc, char** argv) {
   logger->set_pattern("%^silotwin: %v%$");
   spdlog::set_default_logger(logger);
 
-  CLI::App app{"silotwin: silo-discharge experiments from video, their DEM twin, calibration and "
-               "reports"};
+  CLI::App app{
+      "silotwin: silo-discharge experiments from video, their DEM twin, calibration and "
+      "reports"};
   app.name("silotwin");
   app.set_version_flag("--version", silotwin::VersionDetail());
   bool quiet = false;

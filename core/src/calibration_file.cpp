@@ -60,9 +60,10 @@ CalibrationResult ReadCalibration(const std::filesystem::path& file) {
   const h5::Group root = h5file.root();
   const auto format = root.string_attr("silotwin_format");
   if (!format || *format != "calibration")
-    throw InputError(fmt::format("{}: not a silotwin calibration file (no silotwin_format = "
-                                 "\"calibration\" attribute)",
-                                 file.string()));
+    throw InputError(
+        fmt::format("{}: not a silotwin calibration file (no silotwin_format = "
+                    "\"calibration\" attribute)",
+                    file.string()));
   CalibrationResult r;
   try {
     r.info = root.string_attrs();
@@ -87,10 +88,11 @@ CalibrationResult ReadCalibration(const std::filesystem::path& file) {
     }
     std::size_t rows = 0, cols = 0;
     r.correlation = root.read_matrix("correlation", rows, cols);
-    if (r.parameters.empty()) r.correlation.clear();
+    if (r.parameters.empty())
+      r.correlation.clear();
     else if (rows != r.parameters.size() || cols != r.parameters.size())
-      throw InputError(fmt::format("correlation is {}x{} for {} parameters", rows, cols,
-                                   r.parameters.size()));
+      throw InputError(
+          fmt::format("correlation is {}x{} for {} parameters", rows, cols, r.parameters.size()));
     const h5::Group history = root.open_group("history");
     r.history.name = "history";
     r.history.kind = "calibration_history";

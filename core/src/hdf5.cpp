@@ -61,7 +61,8 @@ void WriteDataset(hid_t group, const std::string& path, const std::string& name,
   if (total >= 4096) {
     std::vector<hsize_t> chunk = dims;
     chunk[0] = std::min<hsize_t>(dims[0], std::max<hsize_t>(1, 65536 / (total / dims[0])));
-    Check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), "H5Pset_chunk", 0);
+    Check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), "H5Pset_chunk",
+          0);
     Check(H5Pset_shuffle(dcpl.get()), "H5Pset_shuffle", 0);
     Check(H5Pset_deflate(dcpl.get(), 4), "H5Pset_deflate", 0);
   }
@@ -79,11 +80,12 @@ std::vector<T> ReadDataset(hid_t group, const std::string& path, const std::stri
                            hid_t mem_type, std::vector<hsize_t>& dims) {
   if (H5Lexists(group, name.c_str(), H5P_DEFAULT) <= 0)
     throw InputError(fmt::format("HDF5 dataset {} is missing", Join(path, name)));
-  Handle ds(Check(H5Dopen2(group, name.c_str(), H5P_DEFAULT), "open " + Join(path, name)), H5Dclose);
+  Handle ds(Check(H5Dopen2(group, name.c_str(), H5P_DEFAULT), "open " + Join(path, name)),
+            H5Dclose);
   Handle space(Check(H5Dget_space(ds.get()), "H5Dget_space"), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
-  if (rank < 0 || rank > 2) throw InputError(fmt::format("HDF5 dataset {}: rank {} not supported",
-                                                         Join(path, name), rank));
+  if (rank < 0 || rank > 2)
+    throw InputError(fmt::format("HDF5 dataset {}: rank {} not supported", Join(path, name), rank));
   dims.assign(static_cast<std::size_t>(rank), 0);
   H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
   hsize_t total = 1;
@@ -97,7 +99,8 @@ std::vector<T> ReadDataset(hid_t group, const std::string& path, const std::stri
 
 }  // namespace
 
-// ---- Handle --------------------------------------------------------------------------------------
+// ---- Handle
+// --------------------------------------------------------------------------------------
 
 Handle& Handle::operator=(Handle&& o) noexcept {
   if (this != &o) {
@@ -114,7 +117,8 @@ void Handle::reset() {
   id_ = H5I_INVALID_HID;
 }
 
-// ---- Group ---------------------------------------------------------------------------------------
+// ---- Group
+// ---------------------------------------------------------------------------------------
 
 Group Group::create_group(const std::string& name) const {
   Handle gcpl = OrderedGroupProps(H5P_GROUP_CREATE);
@@ -209,11 +213,12 @@ std::vector<double> Group::read_matrix(const std::string& name, std::size_t& row
 
 std::string Group::read_string(const std::string& name) const {
   if (!has(name)) throw InputError(fmt::format("HDF5 dataset {} is missing", Join(path_, name)));
-  Handle ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open " + Join(path_, name)), H5Dclose);
+  Handle ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open " + Join(path_, name)),
+            H5Dclose);
   Handle type = Utf8StringType();
   char* p = nullptr;
-  Check(H5Dread(ds.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, &p), "read " + Join(path_, name),
-        0);
+  Check(H5Dread(ds.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, &p),
+        "read " + Join(path_, name), 0);
   std::string s = p ? p : "";
   Handle space(H5Dget_space(ds.get()), H5Sclose);
   H5Dvlen_reclaim(type.get(), space.get(), H5P_DEFAULT, &p);
@@ -226,10 +231,10 @@ void Group::set_attr(const std::string& key, const std::string& value,
   if (H5Aexists(obj.get(), key.c_str()) > 0) H5Adelete(obj.get(), key.c_str());
   Handle type = Utf8StringType();
   Handle space(Check(H5Screate(H5S_SCALAR), "H5Screate"), H5Sclose);
-  Handle attr(Check(H5Acreate2(obj.get(), key.c_str(), type.get(), space.get(), H5P_DEFAULT,
-                               H5P_DEFAULT),
-                    "create attribute " + key),
-              H5Aclose);
+  Handle attr(
+      Check(H5Acreate2(obj.get(), key.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+            "create attribute " + key),
+      H5Aclose);
   const char* p = value.c_str();
   Check(H5Awrite(attr.get(), type.get(), &p), "write attribute " + key, 0);
 }
@@ -304,7 +309,8 @@ std::optional<double> Group::double_attr(const std::string& key, const std::stri
   return it->second;
 }
 
-// ---- H5File --------------------------------------------------------------------------------------
+// ---- H5File
+// --------------------------------------------------------------------------------------
 
 H5File H5File::Create(const std::filesystem::path& path) {
   H5File f;

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 
 #include <fmt/format.h>
@@ -13,7 +14,7 @@ bool g_quiet = false;
 
 std::string FormatDuration(double s) {
   if (!(s >= 0) || s > 1e7) return "?";
-  const int total = static_cast<int>(s + 0.5);
+  const long total = std::lround(s);
   if (total >= 3600) return fmt::format("{}h{:02}m", total / 3600, (total / 60) % 60);
   if (total >= 60) return fmt::format("{}m{:02}s", total / 60, total % 60);
   return fmt::format("{}s", total);

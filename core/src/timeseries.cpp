@@ -20,17 +20,18 @@ std::string& CommandLine() {
 }
 
 bool EndsWith(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 }  // namespace
 
 std::string UnitFromName(const std::string& n) {
   // Longest suffixes first: "_mm_s" before "_s", "_per_s" before "_s".
   static const std::vector<std::pair<std::string, std::string>> kSuffixes = {
-      {"_per_s", "1/s"}, {"_mm_s", "mm/s"}, {"_m_s", "m/s"}, {"_px_s", "px/s"}, {"_kg_m3", "kg/m^3"},
-      {"_Pa", "Pa"},     {"_W", "W"},       {"_J", "J"},     {"_N", "N"},       {"_mm", "mm"},
-      {"_m", "m"},       {"_px", "px"},     {"_s", "s"},     {"_kg", "kg"},     {"_g", "g"},
-      {"_deg", "deg"}};
+      {"_per_s", "1/s"},    {"_mm_s", "mm/s"}, {"_m_s", "m/s"}, {"_px_s", "px/s"},
+      {"_kg_m3", "kg/m^3"}, {"_Pa", "Pa"},     {"_W", "W"},     {"_J", "J"},
+      {"_N", "N"},          {"_mm", "mm"},     {"_m", "m"},     {"_px", "px"},
+      {"_s", "s"},          {"_kg", "kg"},     {"_g", "g"},     {"_deg", "deg"}};
   for (const auto& [suffix, unit] : kSuffixes)
     if (EndsWith(n, suffix)) return unit;
   return "1";
@@ -59,8 +60,8 @@ Provenance Provenance::Current() {
 Column& Run::add(std::string column_name, std::vector<double> values, std::string description,
                  std::string unit) {
   if (unit.empty()) unit = UnitFromName(column_name);
-  columns.push_back(Column{std::move(column_name), std::move(unit), std::move(description),
-                           std::move(values)});
+  columns.push_back(
+      Column{std::move(column_name), std::move(unit), std::move(description), std::move(values)});
   return columns.back();
 }
 
@@ -129,9 +130,10 @@ std::vector<Run> ReadRuns(const std::filesystem::path& file) {
   const h5::Group root = h5file.root();
   const auto format = root.string_attr("silotwin_format");
   if (!format || *format != "timeseries")
-    throw InputError(fmt::format("{}: not a silotwin time-series file (no silotwin_format = "
-                                 "\"timeseries\" attribute)",
-                                 file.string()));
+    throw InputError(
+        fmt::format("{}: not a silotwin time-series file (no silotwin_format = "
+                    "\"timeseries\" attribute)",
+                    file.string()));
   std::vector<Run> runs;
   try {
     for (const auto& name : root.children()) {

@@ -1,5 +1,6 @@
 #include "silotwin/core/toml_reader.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -10,8 +11,12 @@
 
 namespace silotwin {
 
-NumberRule Positive() { return {[](double x) { return x > 0; }, "must be > 0"}; }
-NumberRule NonNegative() { return {[](double x) { return x >= 0; }, "must be >= 0"}; }
+NumberRule Positive() {
+  return {[](double x) { return x > 0; }, "must be > 0"};
+}
+NumberRule NonNegative() {
+  return {[](double x) { return x >= 0; }, "must be >= 0"};
+}
 NumberRule InRange(double lo, double hi) {
   return {[lo, hi](double x) { return x >= lo && x <= hi; },
           fmt::format("must be between {:g} and {:g}", lo, hi)};
@@ -30,16 +35,16 @@ std::string ReadTextFile(const std::filesystem::path& file) {
   return text.str();
 }
 
-// ---- TomlDocument --------------------------------------------------------------------------------
+// ---- TomlDocument
+// --------------------------------------------------------------------------------
 
 TomlDocument::TomlDocument(std::string text, std::string source)
     : text_(std::move(text)), source_(std::move(source)) {
   try {
     table_ = toml::parse(text_, source_);
   } catch (const toml::parse_error& e) {
-    throw InputError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_,
-                                 e.source().begin.line, e.source().begin.column,
-                                 e.description()));
+    throw InputError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_, e.source().begin.line,
+                                 e.source().begin.column, e.description()));
   }
 }
 
@@ -52,7 +57,8 @@ namespace {
 void CollectKeys(const toml::table& table, const std::string& prefix,
                  std::vector<std::pair<std::string, toml::source_position>>& out) {
   for (const auto& [key, node] : table) {
-    std::string dotted = prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
+    std::string dotted =
+        prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
     if (const auto* sub = node.as_table()) {
       if (sub->empty()) out.emplace_back(dotted, node.source().begin);
       CollectKeys(*sub, dotted, out);
@@ -77,14 +83,15 @@ void TomlDocument::finish() const {
     const std::string table = dot == std::string::npos ? "" : dotted.substr(0, dot);
     const std::string key = dot == std::string::npos ? dotted : dotted.substr(dot + 1);
     const bool table_known = table.empty() || read_.count(table);
-    throw InputError(fmt::format(
-        "{}:{}: {}{}: unknown {} (check the spelling; silotwin never ignores a key)", source_,
-        pos.line, table.empty() ? "" : "[" + table + "] ", key,
-        table_known ? "key" : "table or key"));
+    throw InputError(
+        fmt::format("{}:{}: {}{}: unknown {} (check the spelling; silotwin never ignores a key)",
+                    source_, pos.line, table.empty() ? "" : "[" + table + "] ", key,
+                    table_known ? "key" : "table or key"));
   }
 }
 
-// ---- TomlSection ---------------------------------------------------------------------------------
+// ---- TomlSection
+// ---------------------------------------------------------------------------------
 
 std::string TomlSection::where(std::string_view key) const {
   return fmt::format("{}: {}{}", doc_->source(), path_.empty() ? "" : "[" + path_ + "] ", key);
@@ -98,6 +105,35 @@ const toml::node* TomlSection::lookup(std::string_view key) const {
   const toml::node* node = table_->get(key);
   if (node) doc_->mark_read(path_.empty() ? std::string(key) : path_ + "." + std::string(key));
   return node;
+}
+
+namespace {
+std::size_t EditDistance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+}  // namespace
+
+void TomlSection::fail_missing(std::string_view key) const {
+  // A required key that is missing is often a typo of a key that is present: say which.
+  for (const auto& [other, node] : *table_) {
+    const std::string_view name = other.str();
+    if (name != key && !table_->contains(key) && EditDistance(name, key) <= 2)
+      fail(key, fmt::format("missing (required); the file has an unknown key '{}' (line {}) — a "
+                            "typo?",
+                            name, node.source().begin.line));
+  }
+  fail(key, "missing (required)");
 }
 
 bool TomlSection::has(std::string_view key) const { return table_->contains(key); }
@@ -121,8 +157,8 @@ std::optional<double> TomlSection::optional_number(std::string_view key,
   } else if (const auto* i = node->as_integer()) {
     x = static_cast<double>(i->get());
   } else {
-    fail(key, fmt::format("must be a number (got a {})", toml::impl::node_type_friendly_names[
-                                                               static_cast<int>(node->type())]));
+    fail(key, fmt::format("must be a number (got a {})",
+                          toml::impl::node_type_friendly_names[static_cast<int>(node->type())]));
   }
   Check(*this, key, x, rules);
   return x;
@@ -130,7 +166,7 @@ std::optional<double> TomlSection::optional_number(std::string_view key,
 
 double TomlSection::number(std::string_view key, std::initializer_list<NumberRule> rules) const {
   auto x = optional_number(key, rules);
-  if (!x) fail(key, "missing (required)");
+  if (!x) fail_missing(key);
   return *x;
 }
 
@@ -152,7 +188,7 @@ std::optional<long long> TomlSection::optional_integer(std::string_view key, lon
 
 long long TomlSection::integer(std::string_view key, long long lo, long long hi) const {
   auto v = optional_integer(key, lo, hi);
-  if (!v) fail(key, "missing (required)");
+  if (!v) fail_missing(key);
   return *v;
 }
 
@@ -166,7 +202,7 @@ std::optional<std::string> TomlSection::optional_string(std::string_view key) co
 
 std::string TomlSection::string(std::string_view key) const {
   auto s = optional_string(key);
-  if (!s) fail(key, "missing (required)");
+  if (!s) fail_missing(key);
   return *s;
 }
 
@@ -175,7 +211,7 @@ std::string TomlSection::choice(std::string_view key, const std::vector<std::str
   auto s = optional_string(key);
   if (!s) {
     if (fallback) return *fallback;
-    fail(key, "missing (required)");
+    fail_missing(key);
   }
   for (const auto& c : choices)
     if (*s == c) return *s;
@@ -200,7 +236,9 @@ std::optional<TomlSection> TomlSection::optional_table(std::string_view key) con
 
 TomlSection TomlSection::table(std::string_view key) const {
   auto t = optional_table(key);
-  if (!t) fail(key, "missing table (required)");
+  if (!t)
+    throw InputError(fmt::format("{}: [{}{}]: missing table (required)", doc_->source(),
+                                 path_.empty() ? "" : path_ + ".", key));
   return *t;
 }
 

@@ -1,5 +1,5 @@
-// The experiment file (experiment.toml): one description of a physical silo-discharge setup, read by
-// the tracker, the DEM replay and the calibration alike (format in DESIGN.md).
+// The experiment file (experiment.toml): one description of a physical silo-discharge setup, read
+// by the tracker, the DEM replay and the calibration alike (format in DESIGN.md).
 //
 // Values are stored in the file's units (mm, g, kg/m^3) exactly as written; every derived quantity
 // is computed here, in SI, so that no other module re-derives it.
@@ -55,9 +55,9 @@ struct BeverlooConstants {
 };
 
 struct Experiment {
-  std::string name;          // optional top-level `name`, else the file's stem
-  std::string source_path;   // the file it was read from
-  std::string source_text;   // the file verbatim, for storing in runs
+  std::string name;         // optional top-level `name`, else the file's stem
+  std::string source_path;  // the file it was read from
+  std::string source_text;  // the file verbatim, for storing in runs
   SiloGeometry silo;
   GrainProperties grains;
   PistonProperties piston;
@@ -87,13 +87,15 @@ struct Experiment {
 
 // Parses and validates an experiment file. Throws InputError "<file>: [<table>] <key>: <rule>".
 Experiment LoadExperiment(const std::filesystem::path& file);
-Experiment ParseExperiment(std::string text, std::string source_name);
+Experiment ParseExperiment(std::string text, const std::string& source_name);
 // Reads the experiment part from an already-open TOML document section (used by other loaders that
 // embed or compare experiments). `doc_finish` is left to the caller.
-Experiment ReadExperiment(const TomlSection& root, std::string text, std::string source_name);
+Experiment ReadExperiment(const TomlSection& root, std::string text,
+                          const std::string& source_name);
 
-// True if two experiments describe the same apparatus and grains: silo, grains and piston body equal.
-// The overweight, the camera and the name may differ (runs at several overweights belong together).
+// True if two experiments describe the same apparatus and grains: silo, grains and piston body
+// equal. The overweight, the camera and the name may differ (runs at several overweights belong
+// together).
 bool SameApparatus(const Experiment& a, const Experiment& b);
 
 }  // namespace silotwin

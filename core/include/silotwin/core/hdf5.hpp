@@ -1,10 +1,11 @@
 // A small RAII layer over the HDF5 C API: files, groups, 1-D/2-D numeric datasets, strings and
-// attributes. Every silotwin HDF5 file (time series, snapshots, calibrations) is written through it,
-// so that they share conventions: datasets of doubles or int64, a "units" attribute on each column,
-// UTF-8 variable-length strings.
+// attributes. Every silotwin HDF5 file (time series, snapshots, calibrations) is written through
+// it, so that they share conventions: datasets of doubles or int64, a "units" attribute on each
+// column, UTF-8 variable-length strings.
 //
-// Writes are atomic: H5File::Create writes to "<path>.tmp-<pid>" and commit() renames it into place;
-// a file that is never committed (an exception, a crash) is removed and the old file survives.
+// Writes are atomic: H5File::Create writes to "<path>.tmp-<pid>" and commit() renames it into
+// place; a file that is never committed (an exception, a crash) is removed and the old file
+// survives.
 #pragma once
 
 #include <hdf5.h>
@@ -58,13 +59,16 @@ class Group {
   std::vector<double> read_doubles(const std::string& name) const;
   std::vector<std::int64_t> read_int64(const std::string& name) const;
   // Returns the values and fills rows/cols.
-  std::vector<double> read_matrix(const std::string& name, std::size_t& rows, std::size_t& cols) const;
+  std::vector<double> read_matrix(const std::string& name, std::size_t& rows,
+                                  std::size_t& cols) const;
   std::string read_string(const std::string& name) const;
 
   // Attributes on this group, or on the child object `object` when given.
-  void set_attr(const std::string& key, const std::string& value, const std::string& object = "") const;
+  void set_attr(const std::string& key, const std::string& value,
+                const std::string& object = "") const;
   void set_attr(const std::string& key, double value, const std::string& object = "") const;
-  std::optional<std::string> string_attr(const std::string& key, const std::string& object = "") const;
+  std::optional<std::string> string_attr(const std::string& key,
+                                         const std::string& object = "") const;
   std::optional<double> double_attr(const std::string& key, const std::string& object = "") const;
   std::map<std::string, std::string> string_attrs(const std::string& object = "") const;
   std::map<std::string, double> double_attrs(const std::string& object = "") const;

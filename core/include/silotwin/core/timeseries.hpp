@@ -41,11 +41,11 @@ void SetCommandLine(int argc, const char* const* argv);
 
 struct Run {
   std::string name;
-  std::string kind;                              // "measurement", "simulation", "average", ...
+  std::string kind;  // "measurement", "simulation", "average", ...
   std::vector<Column> columns;
-  std::map<std::string, std::string> files;     // verbatim input files by name
-  std::map<std::string, std::string> info;      // text metadata (provenance keys included)
-  std::map<std::string, double> numbers;        // numeric metadata (windows, errors, parameters)
+  std::map<std::string, std::string> files;  // verbatim input files by name
+  std::map<std::string, std::string> info;   // text metadata (provenance keys included)
+  std::map<std::string, double> numbers;     // numeric metadata (windows, errors, parameters)
 
   // Appends a column; the unit defaults to UnitFromName(name).
   Column& add(std::string column_name, std::vector<double> values, std::string description = "",

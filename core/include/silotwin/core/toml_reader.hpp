@@ -1,8 +1,8 @@
 // Strict, typed access to a TOML document, shared by every silotwin input file (experiment, scene).
 //
-// A TomlSection wraps one table. Every get_* names the key it reads; when the document is done with,
-// finish() reports every key that nobody read, so a typo ("orifce_mm") is an error, never ignored.
-// Each error message has the form  "<file>: [<table>] <key>: <rule broken>".
+// A TomlSection wraps one table. Every get_* names the key it reads; when the document is done
+// with, finish() reports every key that nobody read, so a typo ("orifce_mm") is an error, never
+// ignored. Each error message has the form  "<file>: [<table>] <key>: <rule broken>".
 #pragma once
 
 #include <filesystem>
@@ -23,10 +23,10 @@ struct NumberRule {
   std::string describe;
 };
 
-NumberRule Positive();                           // > 0
-NumberRule NonNegative();                        // >= 0
-NumberRule InRange(double lo, double hi);        // lo <= x <= hi
-NumberRule InOpenRange(double lo, double hi);    // lo < x < hi
+NumberRule Positive();                         // > 0
+NumberRule NonNegative();                      // >= 0
+NumberRule InRange(double lo, double hi);      // lo <= x <= hi
+NumberRule InOpenRange(double lo, double hi);  // lo < x < hi
 
 class TomlDocument;
 
@@ -55,6 +55,8 @@ class TomlSection {
 
   // Throws InputError "<file>: [<table>] <key>: <rule>".
   [[noreturn]] void fail(std::string_view key, std::string_view rule) const;
+  // "missing (required)", pointing at a present key that looks like a typo of it.
+  [[noreturn]] void fail_missing(std::string_view key) const;
   std::string where(std::string_view key) const;  // "<file>: [<table>] <key>"
   const std::string& path() const { return path_; }
 
