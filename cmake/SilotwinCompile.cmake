@@ -25,3 +25,14 @@ if(SILOTWIN_SANITIZE)
   # inside std::regex) that are initialised; the sanitizers themselves check the real thing.
   target_compile_options(silotwin_flags INTERFACE -Wno-maybe-uninitialized)
 endif()
+
+if(SILOTWIN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SILOTWIN_FUZZ needs clang (CXX=clang++); see scripts/fuzz")
+  endif()
+  # Coverage instrumentation for libFuzzer in every library, plus the sanitizers that turn silent
+  # memory errors and undefined behaviour into findings.
+  target_compile_options(silotwin_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                         -fno-sanitize-recover=undefined -g)
+  target_link_options(silotwin_flags INTERFACE -fsanitize=address,undefined)
+endif()
