@@ -129,16 +129,18 @@ std::string Unescape(const std::string& s) {
 
 class BrowserTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = fs::absolute("report_sample");
+  // A folder per test (ctest runs them in parallel): report_sample/ holds the sample report and
+  // its screenshot after a run, report_refusal/ the refused mixes.
+  void SetUp() override {
+    const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    dir_ = fs::absolute(name == "SampleReportRendersEveryChartWithItsSeries" ? "report_sample"
+                                                                             : "report_refusal");
     fs::remove_all(dir_);
     files_ = testing::WriteSampleSet(dir_);
   }
-  static fs::path dir_;
-  static testing::SampleFiles files_;
+  fs::path dir_;
+  testing::SampleFiles files_;
 };
-fs::path BrowserTest::dir_;
-testing::SampleFiles BrowserTest::files_;
 
 TEST_F(BrowserTest, SampleReportRendersEveryChartWithItsSeries) {
   ASSERT_TRUE(fs::exists(kChromium)) << kChromium << " is not installed (Debian package chromium)";
