@@ -428,21 +428,26 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
         fmt::format("Simulations, {:g} mm bins of h. Dotted: the piston's load (piston and "
                     "overweight weight over the silo cross-section).",
                     a.bins.width_mm));
-    std::map<double, double> loads;  // overweight -> piston pressure
+    // Overweight -> piston pressure and the style of the first run with it: a load line takes the
+    // colour of its run, so two overweights' lines are told apart.
+    std::map<double, std::pair<double, std::size_t>> loads;
     for (std::size_t s = 0; s < in.simulated.size(); ++s) {
       const ReportRun& r = in.simulated[s];
       if (!r.run.find(column)) continue;
       f.data.push_back(SimulatedTrace(SimulationLegend(r, mixed), StyleOf(simulations[s].style),
                                       centers, binned(r, column)));
-      loads[r.experiment.piston.overweight_g] = r.experiment.piston_pressure_Pa();
+      loads.try_emplace(r.experiment.piston.overweight_g, r.experiment.piston_pressure_Pa(),
+                        simulations[s].style);
     }
     if (f.data.empty()) {
       f.missing = in.simulated.empty() ? "No simulated runs given (--simulated)."
                                        : fmt::format("No simulated run has the column {}.", column);
     } else {
-      for (const auto& [overweight, pressure] : loads)
+      for (const auto& [overweight, load] : loads) {
         f.data.push_back(ReferenceLine(fmt::format("piston load, {:g} g overweight", overweight),
-                                       a.bins.lower_mm, h_max, pressure, "dot"));
+                                       a.bins.lower_mm, h_max, load.first, "dot"));
+        f.data.back()["line"]["color"] = StyleOf(load.second).colour;
+      }
     }
     f.layout = Layout("column height h (mm)", axis);
     a.figures.push_back(std::move(f));
