@@ -29,7 +29,7 @@ class ReportTest : public ::testing::Test {
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::filesystem::path Write(const std::string& name, const std::vector<silotwin::Run>& runs) {
-    const auto path = dir_ / name;
+    auto path = dir_ / name;
     WriteRuns(path, runs);
     return path;
   }

@@ -221,7 +221,7 @@ ReportAnalysis AnalyseReport(const ReportInputs& in) {
   ReportAnalysis a;
   const bool mixed = in.mixed_apparatus;
   if (mixed)
-    a.warnings.push_back(
+    a.warnings.emplace_back(
         "Runs of different apparatus are shown together (--allow-different-apparatus); each "
         "simulation is compared only with measurements of its own apparatus and overweight.");
 

@@ -346,7 +346,7 @@ void ProvenanceSection(Page& p, const ReportInputs& in) {
   if (in.calibration) {
     const auto& i = in.calibration->info;
     std::vector<std::string> parts;
-    for (const auto& [k, v] : i) parts.push_back(k + ": " + v);
+    for (const auto& [k, v] : i) parts.push_back(fmt::format("{}: {}", k, v));
     p.tag("p", fmt::format("Calibration: {}", fmt::join(parts, "; ")), "class=\"meta\"");
   }
 }

@@ -37,7 +37,7 @@ std::string FinishHex(EVP_MD_CTX* ctx) {
   if (EVP_DigestFinal_ex(ctx, digest.data(), &size) != 1)
     throw RunError("SHA-256: OpenSSL digest finalisation failed");
   std::string hex;
-  hex.reserve(2 * size);
+  hex.reserve(2 * static_cast<std::size_t>(size));
   for (unsigned int i = 0; i < size; ++i) hex += fmt::format("{:02x}", digest[i]);
   return hex;
 }
