@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sample_runs.hpp"
+#include "support/cli_runner.hpp"
 
 namespace silotwin::report {
 namespace {
@@ -136,22 +137,22 @@ class BrowserTest : public ::testing::Test {
     dir_ = fs::absolute(name == "SampleReportRendersEveryChartWithItsSeries" ? "report_sample"
                                                                              : "report_refusal");
     fs::remove_all(dir_);
-    files_ = testing::WriteSampleSet(dir_);
+    files_ = samples::WriteSampleSet(dir_);
   }
   fs::path dir_;
-  testing::SampleFiles files_;
+  samples::SampleFiles files_;
 };
 
 TEST_F(BrowserTest, SampleReportRendersEveryChartWithItsSeries) {
   ASSERT_TRUE(fs::exists(kChromium)) << kChromium << " is not installed (Debian package chromium)";
   const fs::path html = dir_ / "report.html";
   const std::string report = fmt::format(
-      "{} report --measured {} {} --simulated {} --calibration {} -o {} --title 'silotwin sample "
-      "report' 2> {}",
-      SILOTWIN_BINARY, files_.measured_repeats.string(), files_.measured_average.string(),
-      files_.simulated.string(), files_.calibration.string(), html.string(),
-      (dir_ / "report.log").string());
-  ASSERT_EQ(Shell(report), 0) << ReadFile(dir_ / "report.log");
+      "report --measured {} {} --simulated {} --calibration {} -o {} --title 'silotwin sample "
+      "report'",
+      files_.measured_repeats.string(), files_.measured_average.string(), files_.simulated.string(),
+      files_.calibration.string(), html.string());
+  const auto made = silotwin::testing::RunCli(report);
+  ASSERT_EQ(made.status, 0) << made.output;
   // Self-contained and small: plotly.js (1.2 MB) plus the data.
   EXPECT_LT(fs::file_size(html), 3'000'000u);
   const std::string page = ReadFile(html);
@@ -236,26 +237,23 @@ TEST_F(BrowserTest, CliRefusesInconsistentInputsWithExitStatusTwo) {
   // A simulation of lighter grains mixed with the glass-bead measurement, without saying so.
   WriteRuns(
       dir_ / "light.h5",
-      {testing::SimulatedRun("light", testing::ExperimentText(130, 1000),
-                             {testing::ParsedExperiment(0).beverloo_flow_per_s()}, {}, {}, "")});
-  const fs::path log = dir_ / "refusal.log";
-  EXPECT_EQ(Shell(fmt::format("{} report --measured {} --simulated {} -o {} 2> {}", SILOTWIN_BINARY,
-                              files_.measured_repeats.string(), (dir_ / "light.h5").string(),
-                              (dir_ / "mixed.html").string(), log.string())),
-            2);
-  const std::string message = ReadFile(log);
+      {samples::SimulatedRun("light", samples::ExperimentText(130, 1000),
+                             {samples::ParsedExperiment(0).beverloo_flow_per_s()}, {}, {}, "")});
+  const auto refused = silotwin::testing::RunCli(
+      fmt::format("report --measured {} --simulated {} -o {}", files_.measured_repeats.string(),
+                  (dir_ / "light.h5").string(), (dir_ / "mixed.html").string()));
+  EXPECT_EQ(refused.status, 2);
+  const std::string& message = refused.output;
   EXPECT_NE(message.find("light.h5: run 'light' was recorded on a different apparatus"),
             std::string::npos)
       << message;
   EXPECT_FALSE(fs::exists(dir_ / "mixed.html"));
   // Saying so makes the page, with the mix stated on it.
-  EXPECT_EQ(Shell(fmt::format("{} report --measured {} --simulated {} -o {} "
-                              "--allow-different-apparatus 2> {}",
-                              SILOTWIN_BINARY, files_.measured_repeats.string(),
-                              (dir_ / "light.h5").string(), (dir_ / "mixed.html").string(),
-                              log.string())),
-            0)
-      << ReadFile(log);
+  const auto allowed = silotwin::testing::RunCli(
+      fmt::format("report --measured {} --simulated {} -o {} --allow-different-apparatus",
+                  files_.measured_repeats.string(), (dir_ / "light.h5").string(),
+                  (dir_ / "mixed.html").string()));
+  EXPECT_EQ(allowed.status, 0) << allowed.output;
   EXPECT_NE(ReadFile(dir_ / "mixed.html").find("Runs of different apparatus are shown together"),
             std::string::npos);
 }

@@ -15,8 +15,8 @@
 namespace silotwin::report {
 namespace {
 
-using testing::DischargeOptions;
-using testing::FlowLaw;
+using samples::DischargeOptions;
+using samples::FlowLaw;
 
 class ReportTest : public ::testing::Test {
  protected:
@@ -45,19 +45,19 @@ class ReportTest : public ::testing::Test {
   std::filesystem::path dir_;
 };
 
-const Experiment kForced = testing::ParsedExperiment(130);
-const double kBeverloo = testing::ParsedExperiment(0).beverloo_flow_per_s();
+const Experiment kForced = samples::ParsedExperiment(130);
+const double kBeverloo = samples::ParsedExperiment(0).beverloo_flow_per_s();
 
 TEST_F(ReportTest, SimulationFivePercentFasterGivesFivePercentAndTheDischargeTimeRatio) {
-  const std::string forced = testing::ExperimentText(130);
+  const std::string forced = samples::ExperimentText(130);
   const FlowLaw law{kBeverloo, 1.0, 0.3, 60};
   FlowLaw faster = law;
   faster.factor = 1.05;
   DischargeOptions o;  // no opening transient: Q_sim / Q_meas = 1.05 at every height
   ReportRequest request;
-  request.measured = {Write("m.h5", {testing::MeasuredRun("a", forced, law, o),
-                                     testing::MeasuredRun("b", forced, law, o)})};
-  request.simulated = {Write("s.h5", {testing::SimulatedRun("sim", forced, faster, o, {}, "")})};
+  request.measured = {Write("m.h5", {samples::MeasuredRun("a", forced, law, o),
+                                     samples::MeasuredRun("b", forced, law, o)})};
+  request.simulated = {Write("s.h5", {samples::SimulatedRun("sim", forced, faster, o, {}, "")})};
   const ReportInputs in = LoadReportInputs(request);
   ASSERT_EQ(in.conditions.size(), 1u);  // two repeats of one condition
   EXPECT_EQ(in.conditions[0].repeats.size(), 2u);
@@ -76,7 +76,7 @@ TEST_F(ReportTest, SimulationFivePercentFasterGivesFivePercentAndTheDischargeTim
   EXPECT_NEAR(c.span.h_bottom_mm, 20.0, 1e-9);
   // Discharge time over the span: the integral of (grains per mm) / Q(h); the crossing times are
   // interpolated linearly between samples 1.1 mm apart, good to far better than 1 ms.
-  const double t_meas = testing::DischargeTime(kForced, law, c.span.h_bottom_mm, c.span.h_top_mm);
+  const double t_meas = samples::DischargeTime(kForced, law, c.span.h_bottom_mm, c.span.h_top_mm);
   ASSERT_TRUE(c.measured_time_s && c.simulated_time_s);
   EXPECT_NEAR(*c.measured_time_s, t_meas, 1e-3);
   EXPECT_NEAR(*c.simulated_time_s, t_meas / 1.05, 1e-3);
@@ -91,17 +91,17 @@ TEST_F(ReportTest, SimulationFivePercentFasterGivesFivePercentAndTheDischargeTim
 TEST_F(ReportTest, RepeatSpreadAndMasterCurveFromDissipatedPower) {
   // Repeats 2 % apart in Q; a simulation that stores only W_D_W, so the report computes W_D* as
   // (rho_b/m) W_D / (P Q), which must give back the master curve it was made from.
-  const std::string forced = testing::ExperimentText(130);
+  const std::string forced = samples::ExperimentText(130);
   DischargeOptions o;
   ReportRequest request;
-  request.measured = {Write("m.h5", {testing::MeasuredRun("a", forced, {kBeverloo, 0.98}, o),
-                                     testing::MeasuredRun("b", forced, {kBeverloo, 1.02}, o)})};
-  testing::SimulationColumns columns;
+  request.measured = {Write("m.h5", {samples::MeasuredRun("a", forced, {kBeverloo, 0.98}, o),
+                                     samples::MeasuredRun("b", forced, {kBeverloo, 1.02}, o)})};
+  samples::SimulationColumns columns;
   columns.W_D_star = false;
   columns.mu_0 = 0.52;
   columns.alpha = 1.3;
   request.simulated = {
-      Write("s.h5", {testing::SimulatedRun("sim", forced, {kBeverloo, 1.0}, o, columns,
+      Write("s.h5", {samples::SimulatedRun("sim", forced, {kBeverloo, 1.0}, o, columns,
                                            "[material]\nfriction = 0.6\n")})};
   const ReportInputs in = LoadReportInputs(request);
   ASSERT_TRUE(in.simulated[0].friction);
@@ -118,18 +118,18 @@ TEST_F(ReportTest, RepeatSpreadAndMasterCurveFromDissipatedPower) {
   // sqrt 2.
   const auto& c = a.comparisons[0];
   const double t =
-      testing::DischargeTime(kForced, {kBeverloo, 1.0}, c.span.h_bottom_mm, c.span.h_top_mm);
+      samples::DischargeTime(kForced, {kBeverloo, 1.0}, c.span.h_bottom_mm, c.span.h_top_mm);
   EXPECT_NEAR(*c.measured_time_s, 0.5 * (t / 0.98 + t / 1.02), 2e-3);
   EXPECT_NEAR(c.measured_time_std_s, t * (1 / 0.98 - 1 / 1.02) / std::sqrt(2.0), 2e-3);
 }
 
 TEST_F(ReportTest, ChartsThatTheInputsCannotGiveSayWhy) {
-  const std::string forced = testing::ExperimentText(130);
-  testing::SimulationColumns columns;
+  const std::string forced = samples::ExperimentText(130);
+  samples::SimulationColumns columns;
   columns.pressures = false;  // P_mean_Pa only
   ReportRequest request;
   request.simulated = {
-      Write("s.h5", {testing::SimulatedRun("sim", forced, {kBeverloo}, {}, columns, "")})};
+      Write("s.h5", {samples::SimulatedRun("sim", forced, {kBeverloo}, {}, columns, "")})};
   const ReportAnalysis a = AnalyseReport(LoadReportInputs(request));
   auto figure = [&](const std::string& id) -> const Figure& {
     for (const auto& f : a.figures)
@@ -151,10 +151,10 @@ TEST_F(ReportTest, DifferentApparatusMixedWithoutSayingSoIsRefused) {
   const FlowLaw law{kBeverloo};
   ReportRequest request;
   request.measured = {
-      Write("glass.h5", {testing::MeasuredRun("glass", testing::ExperimentText(0), law, {})})};
+      Write("glass.h5", {samples::MeasuredRun("glass", samples::ExperimentText(0), law, {})})};
   request.simulated = {
       Write("light.h5",
-            {testing::SimulatedRun("light", testing::ExperimentText(0, 1000), law, {}, {}, "")})};
+            {samples::SimulatedRun("light", samples::ExperimentText(0, 1000), law, {}, {}, "")})};
   const std::string why = Refusal(request);
   EXPECT_NE(why.find("light.h5: run 'light' was recorded on a different apparatus than"),
             std::string::npos)
@@ -175,8 +175,8 @@ TEST_F(ReportTest, OverweightsAreConditionsNotDifferentApparatus) {
   const FlowLaw law{kBeverloo};
   ReportRequest request;
   request.measured = {
-      Write("m.h5", {testing::MeasuredRun("ow0", testing::ExperimentText(0), law, {}),
-                     testing::MeasuredRun("ow130", testing::ExperimentText(130), law, {})})};
+      Write("m.h5", {samples::MeasuredRun("ow0", samples::ExperimentText(0), law, {}),
+                     samples::MeasuredRun("ow130", samples::ExperimentText(130), law, {})})};
   const ReportInputs in = LoadReportInputs(request);
   EXPECT_FALSE(in.mixed_apparatus);
   ASSERT_EQ(in.conditions.size(), 2u);
@@ -184,9 +184,9 @@ TEST_F(ReportTest, OverweightsAreConditionsNotDifferentApparatus) {
 }
 
 TEST_F(ReportTest, EmptyRunsMissingColumnsAndWrongKindsAreRefused) {
-  const std::string text = testing::ExperimentText(0);
+  const std::string text = samples::ExperimentText(0);
   const FlowLaw law{kBeverloo};
-  silotwin::Run good = testing::MeasuredRun("good", text, law, {});
+  silotwin::Run good = samples::MeasuredRun("good", text, law, {});
 
   silotwin::Run empty = good;
   empty.name = "empty";

@@ -8,7 +8,7 @@
 
 #include <fmt/format.h>
 
-namespace silotwin::report::testing {
+namespace silotwin::report::samples {
 
 namespace {
 
@@ -217,4 +217,4 @@ SampleFiles WriteSampleSet(const std::filesystem::path& dir) {
   return f;
 }
 
-}  // namespace silotwin::report::testing
+}  // namespace silotwin::report::samples

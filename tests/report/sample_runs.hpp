@@ -13,7 +13,7 @@
 #include "silotwin/core/experiment.hpp"
 #include "silotwin/core/timeseries.hpp"
 
-namespace silotwin::report::testing {
+namespace silotwin::report::samples {
 
 // Q(h) = Q_B factor (1 + rise exp(-h / decay)): the flow rate rises as the column shortens, as in a
 // forced discharge (DESIGN.md); rise = 0 is the height-independent Beverloo flow.
@@ -78,4 +78,4 @@ struct SampleFiles {
 };
 SampleFiles WriteSampleSet(const std::filesystem::path& dir);
 
-}  // namespace silotwin::report::testing
+}  // namespace silotwin::report::samples
