@@ -1,7 +1,7 @@
 # One test executable per module folder; ctest sees every GoogleTest case (gtest_discover_tests).
 include(GoogleTest)
 
-# silotwin_add_tests(<name> SOURCES ... LIBS ... [LABELS ...])
+# silotwin_add_tests(<name> SOURCES ... LIBS ... [LABELS <one label, e.g. long>])
 function(silotwin_add_tests name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
@@ -11,6 +11,12 @@ function(silotwin_add_tests name)
     SILOTWIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SILOTWIN_BINARY="$<TARGET_FILE:silotwin>")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  # CMake 3.25's gtest_discover_tests flattens a list in PROPERTIES, so one label per executable:
+  # refuse more rather than silently keep the first.
+  list(LENGTH ARG_LABELS n_labels)
+  if(n_labels GREATER 1)
+    message(FATAL_ERROR "silotwin_add_tests(${name}): one label per test executable (got ${ARG_LABELS})")
+  endif()
   gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
                        PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
 endfunction()

@@ -11,5 +11,5 @@ silotwin_add_tests(report_tests
 silotwin_add_tests(report_browser_tests
   SOURCES browser_test.cpp
   LIBS silotwin_report silotwin_report_samples fmt::fmt
-  LABELS report browser)
+  LABELS browser)
 add_dependencies(report_browser_tests silotwin)
