@@ -1,0 +1,11 @@
+# silotwin_dem: the generic DEM engine (particles, contact law, walls, bodies, neighbour lists,
+# integrator, watchdogs). The silo twin (twin/) builds on it.
+add_library(silotwin_dem
+  src/engine.cpp
+  src/material.cpp
+  src/packing.cpp)
+target_include_directories(silotwin_dem PUBLIC include)
+target_link_libraries(silotwin_dem PUBLIC silotwin_core silotwin_flags PRIVATE fmt::fmt)
+if(SILOTWIN_OPENMP AND TARGET OpenMP::OpenMP_CXX)
+  target_link_libraries(silotwin_dem PUBLIC OpenMP::OpenMP_CXX)
+endif()
