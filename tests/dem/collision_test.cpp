@@ -2,10 +2,12 @@
 // and against the requested restitution, and against LIGGGHTS for the same collisions (golden
 // file).
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -101,6 +103,49 @@ TEST(HertzCollision, ElasticDurationMatchesHertzTheory) {
     const Collision w = GrainWall(1.0, v);
     EXPECT_NEAR(w.duration_s / HertzDuration(e_star, kRadius, mass, v), 1.0, 0.01) << "v = " << v;
   }
+}
+
+struct GoldenRow {
+  std::string mode;
+  double e, v, e_liggghts;
+};
+
+std::vector<GoldenRow> ReadGolden() {
+  std::ifstream in(std::string(SILOTWIN_SOURCE_DIR) + "/tests/dem/golden/liggghts_collisions.txt");
+  std::vector<GoldenRow> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream f(line);
+    GoldenRow r;
+    f >> r.mode >> r.e >> r.v >> r.e_liggghts;
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+// The measured restitution against the requested one and against LIGGGHTS 3.8 for the same
+// collisions (golden file made by tests/dem/golden/make_golden.sh), e = 0.95 and 0.5, 0.01..3 m/s.
+TEST(HertzCollision, RestitutionMatchesRequestAndLiggghts) {
+  const auto golden = ReadGolden();
+  ASSERT_EQ(golden.size(), 24u) << "golden file missing or incomplete";
+  double worst_vs_request = 0, worst_vs_liggghts = 0;
+  for (const auto& row : golden) {
+    const Collision c = row.mode == "pair" ? GrainGrain(row.e, row.v) : GrainWall(row.e, row.v);
+    const double measured = c.restitution;
+    worst_vs_request = std::max(worst_vs_request, std::abs(measured - row.e));
+    worst_vs_liggghts = std::max(worst_vs_liggghts, std::abs(measured - row.e_liggghts));
+    std::printf("%s e=%.2f v=%5.2f m/s: silotwin %.6f  LIGGGHTS %.6f\n", row.mode.c_str(), row.e,
+                row.v, measured, row.e_liggghts);
+    // LIGGGHTS integrates the same law with the same scheme; both resolve the collision with 2000
+    // steps, so they agree to the time-discretisation error (1e-4 of e).
+    EXPECT_NEAR(measured, row.e_liggghts, 2e-4) << row.mode << " e=" << row.e << " v=" << row.v;
+  }
+  std::printf("largest deviation from the requested e: %.2e, from LIGGGHTS: %.2e\n",
+              worst_vs_request, worst_vs_liggghts);
+  // The damping formula (DESIGN.md) makes e independent of the impact speed for Hertz contacts; its
+  // deviation from the requested value is what this bound states.
+  EXPECT_LT(worst_vs_request, 2e-4);
 }
 
 }  // namespace

@@ -1,0 +1,98 @@
+// The anchor scene of ../shared/anchors/liggghts (in.discharge) in silotwin: a settled packing in a
+// 20 mm silo discharging through a 6 mm orifice; Hertz with tangential history, Y = 70 MPa, nu = 0.25,
+// e = 0.95, mu = 0.5 (walls alike), dt = 2e-6 s, skin 0.3 mm. Grains below the box floor (z < -5 mm,
+// where LIGGGHTS loses them) are removed every 100 steps, like LIGGGHTS' lost atoms.
+// Prints one line: grains, steps, loop seconds, particle-steps/s (initial grains x steps / loop time, as
+// the LIGGGHTS figure), engine bytes per grain and the RSS growth per grain.
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "silotwin/dem/engine.hpp"
+#include "silotwin/dem/packing.hpp"
+
+namespace {
+long RssKiB() {
+  std::ifstream status("/proc/self/status");
+  std::string key;
+  long value = 0;
+  while (status >> key) {
+    if (key == "VmRSS:") {
+      status >> value;
+      return value;
+    }
+  }
+  return 0;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace silotwin::dem;
+  CLI::App app{"silotwin side of the DEM benchmark against LIGGGHTS"};
+  std::string packing;
+  int threads = 1, steps = 10000;
+  double orifice_mm = 6.0, mu = 0.5;
+  bool tallies = false;
+  app.add_option("--packing", packing, "x y z r file (metres)")->required();
+  app.add_option("--threads", threads, "OpenMP threads");
+  app.add_option("--steps", steps, "steps to time");
+  app.add_option("--orifice-mm", orifice_mm, "orifice diameter");
+  app.add_option("--mu", mu, "friction");
+  app.add_flag("--tallies", tallies, "enable the energy/stress tallies");
+  CLI11_PARSE(app, argc, argv);
+
+  const auto spheres = ReadPacking(packing);
+  const long rss_before = RssKiB();
+  Settings s;
+  s.dt_s = 2e-6;
+  s.skin_m = 0.3e-3;
+  s.threads = threads;
+  s.gravity = {0, 0, -9.81};
+  s.expected_impact_speed_m_s = 1.0;
+  Engine e(s);
+  Material glass;
+  glass.young_Pa = 70e6;
+  glass.poisson = 0.25;
+  glass.restitution = 0.95;
+  glass.friction = mu;
+  const int mat = e.add_material(glass);
+  CylinderWall tube;
+  tube.radius = 0.010;
+  e.add_wall(tube, mat);
+  PlateWithHoleWall base;
+  base.z = 0;
+  base.hole_radius = 0.5e-3 * orifice_mm;
+  e.add_wall(base, mat);
+  for (const auto& p : spheres) {
+    GrainSpec g;
+    g.position = p.position;
+    g.radius_m = p.radius_m;
+    g.density_kg_m3 = 2500;
+    g.material = mat;
+    e.add_grain(g);
+  }
+  e.enable_tallies(tallies);
+  const std::size_t n0 = e.size();
+  auto below_box = [](const GrainView& g) { return g.position.z < -0.005; };
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < steps; ++k) {
+    e.step();
+    if ((k + 1) % 100 == 0) e.remove_grains_if(below_box);
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const long rss_after = RssKiB();
+  fmt::print(
+      "silotwin threads={} grains={} steps={} loop_s={:.4f} particle_steps_per_s={:.4e} "
+      "bytes_per_grain={:.1f} rss_bytes_per_grain={:.1f} grains_left={} rebuilds={} "
+      "listed_pairs={} contacts={}\n",
+      threads, n0, steps, seconds, static_cast<double>(n0) * steps / seconds,
+      static_cast<double>(e.allocated_bytes()) / static_cast<double>(e.size()),
+      1024.0 * static_cast<double>(rss_after - rss_before) / static_cast<double>(n0), e.size(),
+      e.list_rebuilds(), e.listed_pairs(), e.contact_count());
+  return 0;
+}
