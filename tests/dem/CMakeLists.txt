@@ -1,4 +1,4 @@
 silotwin_add_tests(silotwin_dem_tests
-  SOURCES collision_test.cpp
+  SOURCES collision_test.cpp friction_test.cpp
   LIBS silotwin_dem
   LABELS dem)
