@@ -1,5 +1,5 @@
-// Coulomb friction and the Mindlin spring against rigid-body mechanics: a sphere launched sliding on a
-// plane, a sphere on an incline below and above the friction limit, oblique impacts on a wall.
+// Coulomb friction and the Mindlin spring against rigid-body mechanics: a sphere launched sliding
+// on a plane, a sphere on an incline below and above the friction limit, oblique impacts on a wall.
 #include <cmath>
 #include <numbers>
 
@@ -113,8 +113,8 @@ TEST(Friction, ObliqueWallImpactFollowsTheCoulombLimit) {
     }
     ASSERT_TRUE(touched);
     const Vec3 v_out = e.velocities()[0];
-    const double normal_impulse = v_out.z + vn;         // per unit mass
-    const double tangential_impulse = vt - v_out.x;     // per unit mass, opposing the slip
+    const double normal_impulse = v_out.z + vn;      // per unit mass
+    const double tangential_impulse = vt - v_out.x;  // per unit mass, opposing the slip
     EXPECT_NEAR(normal_impulse / ((1 + e_req) * vn), 1.0, 1e-3) << "angle " << angle;
     // Coulomb acts on |Fn|, and the damped Hertz force turns slightly attractive as the overlap
     // vanishes, so mu times the integral of |Fn| exceeds mu times the net normal impulse by 0.4 %

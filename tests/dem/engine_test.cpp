@@ -1,0 +1,442 @@
+// Conservation, neighbour lists, histories, removal, step check, watchdogs, checkpoints, bodies.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <numbers>
+#include <random>
+#include <set>
+#include <utility>
+
+#include <gtest/gtest.h>
+
+#include "silotwin/core/error.hpp"
+#include "silotwin/dem/engine.hpp"
+#include "test_scenes.hpp"
+
+namespace silotwin::dem {
+namespace {
+
+using testing::Glass;
+using testing::Sphere;
+
+constexpr double kR = 0.5e-3, kRho = 2500.0;
+
+// A closed box [0, L]^3 of six planes.
+void AddBox(Engine& e, int mat, double L) {
+  e.add_wall(PlaneWall{{0, 0, 0}, {0, 0, 1}}, mat);
+  e.add_wall(PlaneWall{{0, 0, L}, {0, 0, -1}}, mat);
+  e.add_wall(PlaneWall{{0, 0, 0}, {1, 0, 0}}, mat);
+  e.add_wall(PlaneWall{{L, 0, 0}, {-1, 0, 0}}, mat);
+  e.add_wall(PlaneWall{{0, 0, 0}, {0, 1, 0}}, mat);
+  e.add_wall(PlaneWall{{0, L, 0}, {0, -1, 0}}, mat);
+}
+
+// n grains on a jittered cubic lattice of spacing a (no overlaps), radii in [0.8, 1] kR, random
+// velocities of scale v.
+void AddLatticeGrains(Engine& e, int n_side, double a, double v, unsigned seed, double origin = 0) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int ix = 0; ix < n_side; ++ix)
+    for (int iy = 0; iy < n_side; ++iy)
+      for (int iz = 0; iz < n_side; ++iz) {
+        const double r = kR * (0.9 + 0.1 * u(rng));
+        const double jitter = 0.5 * (a - 2 * kR);
+        const Vec3 p{origin + a * (ix + 0.5) + jitter * u(rng),
+                     origin + a * (iy + 0.5) + jitter * u(rng),
+                     origin + a * (iz + 0.5) + jitter * u(rng)};
+        e.add_grain(Sphere(p, {v * u(rng), v * u(rng), v * u(rng)}, r, kRho));
+      }
+}
+
+double ElasticGasEnergy(const Engine& e) {
+  return e.kinetic_energy_J() + e.tallies().elastic_normal_J + e.tallies().elastic_tangential_J;
+}
+
+// e = 1, no friction: kinetic plus Hertz elastic energy is conserved; velocity Verlet keeps the
+// error bounded (no drift), at the default step (20 % of the Rayleigh time).
+void CheckEnergyDrift(std::uint64_t steps) {
+  Settings s;
+  s.gravity = {};
+  s.skin_m = 0.2 * kR;
+  const Material m = Glass(1.0, 0.0);
+  s.dt_s = StableStep(m, 0.8 * kR, kRho, 1.0);
+  s.expected_impact_speed_m_s = 1.0;
+  Engine e(s);
+  const int mat = e.add_material(m);
+  const int n_side = 7;  // 343 grains
+  const double a = 2.3 * kR;
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, 0.5, 7);
+  e.enable_tallies(true);
+  e.step();
+  const double e0 = ElasticGasEnergy(e);
+  double worst = 0;
+  for (std::uint64_t k = 0; k < steps; k += 100) {
+    e.run(100);
+    worst = std::max(worst, std::abs(ElasticGasEnergy(e) - e0) / e0);
+  }
+  // Collisions last ~50 steps at this step and speed; Verlet's energy error per collision is
+  // O(dt^2) and does not accumulate. 1e-3 relative is a tight bound (a drift, or a force
+  // inconsistent with the Hertz potential, breaks it within a few thousand steps).
+  EXPECT_LT(worst, 1e-3) << "over " << steps << " steps";
+  EXPECT_GT(e.list_rebuilds(), 10u);
+}
+
+TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(10000); }
+TEST(EnergyLong, ElasticFrictionlessGasConservesEnergyOver1e5Steps) { CheckEnergyDrift(100000); }
+
+// With dissipation, the tallies close the balance: d(KE + PE + E_el) = -(dissipated). A gas of
+// grains collapses into a pile under 10 g. `friction` 0: normal damping only; 0.5: plus the
+// tangential spring, its damping and Coulomb sliding. Returns (energy lost) / (energy tallied as
+// dissipated).
+double EnergyBalance(double friction, Tallies* out) {
+  Settings s;
+  s.skin_m = 0.2 * kR;
+  const Material m = Glass(0.6, friction);
+  s.dt_s = 0.025 * RayleighTime(m, 0.8 * kR, kRho);
+  s.expected_impact_speed_m_s = 3.0;
+  Engine e(s);
+  const int mat = e.add_material(m);
+  const int n_side = 5;
+  const double a = 2.4 * kR;
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, 0.3, 3);
+  e.set_gravity({0, 0, -100.0});
+  e.enable_tallies(true);
+  e.step();
+  e.reset_tallies();
+  auto total = [&] {
+    return e.kinetic_energy_J() + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
+           e.tallies().elastic_tangential_J;
+  };
+  const double e0 = total();
+  e.run(30000);
+  *out = e.tallies();
+  EXPECT_GT(e.tallies().total_dissipated_J(), 0.5 * (e0 - total()));
+  return (e0 - total()) / e.tallies().total_dissipated_J();
+}
+
+TEST(Energy, TalliesCloseTheEnergyBalance) {
+  Tallies t;
+  // The tallies evaluate each contact's power at the mid-step velocities the force sees, so the
+  // balance closes to first order in dt (1.5 % at 0.1 T_Rayleigh for one bouncing grain, 0.3 % at
+  // 0.02 T_Rayleigh); at 0.025 T_Rayleigh, 1 %.
+  EXPECT_NEAR(EnergyBalance(0.0, &t), 1.0, 0.01);
+  EXPECT_GT(t.dissipated_normal_J, 0);
+  EXPECT_GT(t.wall_dissipated_normal_J, 0);
+  EXPECT_EQ(t.dissipated_sliding_J, 0);
+  // With friction the incremental Mindlin spring (stiffness kt ~ sqrt(delta) changing under a
+  // stored displacement, re-projected as the contact rotates) is not a potential, as in LIGGGHTS:
+  // 1/2 kt s^2 is the stored energy by definition, and the balance closes to a few per cent
+  // (measured 3.9 %).
+  const double with_friction = EnergyBalance(0.5, &t);
+  EXPECT_NEAR(with_friction, 1.0, 0.05);
+  EXPECT_GT(t.dissipated_sliding_J, 0);
+  EXPECT_GT(t.dissipated_tangential_J, 0);
+  std::printf("energy balance with friction: lost / tallied = %.4f\n", with_friction);
+}
+
+using PairSet = std::set<std::pair<GrainId, GrainId>>;
+
+PairSet Normalised(const std::vector<std::pair<GrainId, GrainId>>& pairs) {
+  PairSet out;
+  for (auto [a, b] : pairs) out.insert({std::min(a, b), std::max(a, b)});
+  return out;
+}
+
+PairSet BruteForce(const Engine& e, double extra) {
+  PairSet out;
+  const auto x = e.positions();
+  const auto r = e.radii();
+  const auto id = e.ids();
+  for (std::size_t i = 0; i < e.size(); ++i)
+    for (std::size_t j = i + 1; j < e.size(); ++j) {
+      const double cut = r[i] + r[j] + extra;
+      if (Norm2(x[i] - x[j]) < cut * cut)
+        out.insert({std::min(id[i], id[j]), std::max(id[i], id[j])});
+    }
+  return out;
+}
+
+TEST(NeighbourList, EqualsBruteForceBeforeAndAfterRebuilds) {
+  Settings s;
+  s.gravity = {0, 0, -9.81};
+  s.skin_m = 0.3 * kR;
+  const Material m = Glass(0.9, 0.5);
+  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
+  Engine e(s);
+  const int mat = e.add_material(m);
+  const int n_side = 9;  // 729 grains, dense: lattice gap 0.1 R
+  const double a = 2.1 * kR;
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, 0.3, 11);
+  {
+    // Before any motion: the first list, built at set-up.
+    Settings still = s;
+    still.gravity = {};
+    Engine frozen(still);
+    const int fm = frozen.add_material(m);
+    AddBox(frozen, fm, n_side * a);
+    AddLatticeGrains(frozen, n_side, a, 0.0, 11);
+    frozen.step();
+    EXPECT_EQ(Normalised(frozen.listed_pair_ids()), BruteForce(frozen, s.skin_m));
+    EXPECT_GT(frozen.listed_pairs(), 500u);
+  }
+  e.step();
+  int checked_rebuilds = 0;
+  std::uint64_t last = e.list_rebuilds();
+  for (int k = 0; k < 3000; ++k) {
+    e.step();
+    if (e.list_rebuilds() != last) {
+      last = e.list_rebuilds();
+      ++checked_rebuilds;
+      EXPECT_EQ(Normalised(e.listed_pair_ids()), BruteForce(e, s.skin_m)) << "step " << k;
+    }
+    if (k % 50 == 0) {
+      // Between rebuilds, every touching pair must be listed.
+      const PairSet listed = Normalised(e.listed_pair_ids());
+      for (const auto& p : BruteForce(e, 0.0)) ASSERT_TRUE(listed.count(p)) << "step " << k;
+    }
+  }
+  EXPECT_GE(checked_rebuilds, 5);
+}
+
+// An oblique grain-grain collision; a far grain either races (forcing list rebuilds and re-sorts
+// during the contact) or drifts slowly. The outcome depends on the tangential history, so it must
+// be the same in both runs.
+TEST(NeighbourList, TangentialHistorySurvivesRebuilds) {
+  auto run = [](double far_speed, std::uint64_t* rebuilds_during_contact) {
+    Settings s;
+    s.gravity = {};
+    s.skin_m = 0.1 * kR;
+    s.dt_s = 2e-8;
+    s.force_step = true;
+    s.max_speed_m_s = 1e3;
+    Engine e(s);
+    e.add_material(Glass(0.9, 0.5));
+    e.add_grain(Sphere({0, 0, 0}, {0.3, 0, 0}, kR, kRho));
+    e.add_grain(Sphere({2.0 * kR * 1.001, 0.8 * kR, 0}, {-0.3, 0.05, 0}, kR, kRho));
+    e.add_grain(Sphere({0.05, 0, 0}, {far_speed, 0, 0}, kR, kRho));
+    std::uint64_t before = 0;
+    bool touched = false;
+    Vec3 spring_seen{};
+    for (int k = 0; k < 100000; ++k) {
+      e.step();
+      const bool touching = e.contact_count() > 0;
+      if (touching && !touched) before = e.list_rebuilds();
+      if (touching) spring_seen = e.pair_shear(0, 1);
+      if (touched && !touching) break;
+      touched = touched || touching;
+    }
+    *rebuilds_during_contact = e.list_rebuilds() - before;
+    EXPECT_GT(Norm(spring_seen), 0.0);
+    for (std::size_t i = 0; i < e.size(); ++i)
+      if (e.ids()[i] == 0) return std::pair(e.velocities()[i], e.angular_velocities()[i]);
+    return std::pair(Vec3{}, Vec3{});
+  };
+  std::uint64_t fast_rebuilds = 0, slow_rebuilds = 0;
+  const auto [v_fast, w_fast] = run(50.0, &fast_rebuilds);
+  const auto [v_slow, w_slow] = run(0.0, &slow_rebuilds);
+  EXPECT_GT(fast_rebuilds, 20u);
+  EXPECT_LE(slow_rebuilds, 2u);
+  // Same physics; only the summation order may differ after a re-sort (round-off, 1e-12).
+  EXPECT_NEAR(v_fast.x, v_slow.x, 1e-12);
+  EXPECT_NEAR(v_fast.y, v_slow.y, 1e-12);
+  EXPECT_NEAR(w_fast.z, w_slow.z, 1e-9);
+  EXPECT_GT(std::abs(w_fast.z), 1.0);  // the contact really was frictional
+}
+
+// Settle a small pile, then remove some grains: every surviving pair keeps its spring exactly.
+TEST(Removal, KeepsEveryOtherGrainsHistory) {
+  Settings s;
+  s.skin_m = 0.2 * kR;
+  const Material m = Glass(0.5, 0.5);
+  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
+  Engine e(s);
+  const int mat = e.add_material(m);
+  const int n_side = 6;
+  const double a = 2.2 * kR;
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, 0.05, 5);
+  e.set_gravity({0, 0, -200.0});  // 20 g: the lattice collapses into a pile within ~8 ms
+  e.run(8000);
+  std::map<std::pair<GrainId, GrainId>, Vec3> springs;
+  for (auto [a_id, b_id] : e.listed_pair_ids()) springs[{a_id, b_id}] = e.pair_shear(a_id, b_id);
+  std::size_t nonzero = 0;
+  for (const auto& [k, sh] : springs) nonzero += Norm(sh) > 0;
+  ASSERT_GT(nonzero, 50u);
+  // Remove every grain whose id is divisible by 7 (spread through the pile).
+  std::vector<GrainId> gone;
+  const std::size_t removed =
+      e.remove_grains_if([](const GrainView& g) { return g.id % 7 == 0; },
+                         [&](const RemovedGrain& r) { gone.push_back(r.id); });
+  EXPECT_EQ(removed, gone.size());
+  EXPECT_EQ(e.size(), static_cast<std::size_t>(n_side * n_side * n_side) - removed);
+  std::size_t compared = 0;
+  for (const auto& [key, sh] : springs) {
+    if (key.first % 7 == 0 || key.second % 7 == 0) continue;
+    const Vec3 now = e.pair_shear(key.first, key.second);
+    EXPECT_EQ(now, sh) << key.first << "-" << key.second;
+    ++compared;
+  }
+  EXPECT_GT(compared, 100u);
+  for (GrainId id : e.ids()) EXPECT_NE(id % 7, 0u);
+  e.run(10);  // and it steps on
+}
+
+TEST(StepCheck, RefusesAStepAboveTheLimitUnlessForced) {
+  const Material m = Glass(0.9);
+  Settings s;
+  s.skin_m = 0.1 * kR;
+  s.dt_s = 0.5 * RayleighTime(m, kR, kRho);
+  Engine e(s);
+  e.add_material(m);
+  e.add_grain(Sphere({0, 0, 0}, {}, kR, kRho));
+  const StepCheck c = e.check_step();
+  EXPECT_FALSE(c.accepted);
+  EXPECT_NEAR(c.fraction_of_rayleigh, 0.5, 1e-12);
+  try {
+    e.step();
+    FAIL() << "the step was not refused";
+  } catch (const InputError& err) {
+    const std::string msg = err.what();
+    EXPECT_NE(msg.find("Rayleigh"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("use dt <="), std::string::npos) << msg;
+  }
+  EXPECT_EQ(e.step_count(), 0u);
+  s.force_step = true;
+  Engine forced(s);
+  forced.add_material(m);
+  forced.add_grain(Sphere({0, 0, 0}, {}, kR, kRho));
+  forced.step();
+  EXPECT_EQ(forced.step_count(), 1u);
+  // The anchor's step (2e-6 s, 12.4 % of the Rayleigh time) passes.
+  s.force_step = false;
+  s.dt_s = 2e-6;
+  Engine anchor(s);
+  anchor.add_material(m);
+  anchor.add_grain(Sphere({0, 0, 0}, {}, kR, kRho));
+  EXPECT_TRUE(anchor.check_step().accepted) << anchor.check_step().message;
+  EXPECT_NEAR(anchor.check_step().fraction_of_rayleigh, 0.124, 0.001);
+}
+
+TEST(Watchdog, StopsABlowUpNamingTheGrainAndKeepsTheState) {
+  const Material m = Glass(0.9);
+  Settings s;
+  s.gravity = {};
+  s.skin_m = 0.1 * kR;
+  s.dt_s = 3 * RayleighTime(m, kR, kRho);  // far too large: the grains interpenetrate
+  s.force_step = true;
+  Engine e(s);
+  e.add_material(m);
+  // The 0.2 R gap plus 0.4 R of overlap close in the first step: 0.4 R > 0.25 R, the limit.
+  const double v = 0.3 * kR / s.dt_s;
+  e.add_grain(Sphere({0, 0, 0}, {v, 0, 0}, kR, kRho));
+  e.add_grain(Sphere({2.2 * kR, 0, 0}, {-v, 0, 0}, kR, kRho));
+  try {
+    e.run(1000);
+    FAIL() << "the watchdog did not fire";
+  } catch (const RunError& err) {
+    const std::string msg = err.what();
+    EXPECT_NE(msg.find("overlap"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("grain id"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("t = "), std::string::npos) << msg;
+  }
+  EXPECT_LT(e.step_count(), 1000u);
+  EXPECT_EQ(e.size(), 2u);
+  const EngineState st = e.save_state();  // the caller can still save what it has
+  EXPECT_EQ(st.x.size(), 2u);
+}
+
+TEST(Watchdog, StopsARunawayKineticEnergy) {
+  const Material m = Glass(0.9);
+  Settings s;
+  s.gravity = {0, 0, -9.81};
+  s.skin_m = 0.1 * kR;
+  s.dt_s = 1e-6;
+  s.max_kinetic_energy_J = 1e-8;
+  s.watchdog_every = 10;
+  Engine e(s);
+  e.add_material(m);
+  e.add_grain(Sphere({0, 0, 0}, {}, kR, kRho));  // free fall: KE = m g^2 t^2 / 2 grows past 1e-8 J
+  EXPECT_THROW(e.run(100000), RunError);
+  const double mass = e.mass(0);
+  const double t = e.time_s();
+  EXPECT_GT(0.5 * mass * 9.81 * 9.81 * t * t, 1e-8);
+}
+
+// Runs a small dissipative pile at a thread count, checkpointing at step 300.
+struct ReplayResult {
+  std::vector<Vec3> x_direct, x_resumed, x_again;
+};
+
+Engine PileScene(int threads) {
+  Settings s;
+  s.skin_m = 0.2 * kR;
+  s.threads = threads;
+  const Material m = Glass(0.7, 0.5);
+  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
+  Engine e(s);
+  const int mat = e.add_material(m);
+  AddBox(e, mat, 8 * 2.2 * kR);
+  AddLatticeGrains(e, 8, 2.2 * kR, 0.2, 9);
+  return e;
+}
+
+TEST(Checkpoint, ResumesBitExactlyAndThreadsReproduce) {
+  for (int threads : {1, 2}) {
+    Engine a = PileScene(threads);
+    a.run(300);
+    const EngineState st = a.save_state();
+    a.run(500);
+    Engine b = PileScene(threads);
+    b.restore_state(st);
+    b.run(500);
+    Engine c = PileScene(threads);
+    c.run(800);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a.positions()[i], b.positions()[i])
+          << "resumed, threads " << threads << " grain " << i;
+      ASSERT_EQ(a.positions()[i], c.positions()[i])
+          << "rerun, threads " << threads << " grain " << i;
+      ASSERT_EQ(a.angular_velocities()[i], b.angular_velocities()[i]);
+    }
+  }
+}
+
+// A piston (1-DOF body) carrying a disk face falls freely, then rests on a grain that rests on the
+// floor: in equilibrium the floor carries the grain's weight plus the piston's weight and load.
+TEST(Body, FallsFreelyThenRestsOnTheGrains) {
+  Settings s;
+  s.skin_m = 0.1 * kR;
+  s.dt_s = 1e-6;
+  Engine e(s);
+  const int mat = e.add_material(Glass(0.3, 0.5));
+  const int floor = e.add_wall(PlaneWall{{0, 0, 0}, {0, 0, 1}}, mat);
+  BodySpec spec;
+  spec.mass_kg = 2e-6;
+  spec.z_m = 3 * kR;
+  spec.load_N = -1e-5;
+  const int piston = e.add_body(spec);
+  DiskWall face;
+  face.z = 3 * kR;
+  face.radius = 2 * kR;
+  e.add_wall(face, mat, piston);
+  e.add_grain(Sphere({0, 0, kR}, {}, kR, kRho));
+  // Free fall until contact: z = z0 - a t^2 / 2 with a = g + |load|/M (exact for Verlet).
+  const double a = 9.81 + 1e-5 / 2e-6;
+  e.run(100);
+  const double t = e.time_s();
+  EXPECT_NEAR(e.body(piston).z_m, 3 * kR - 0.5 * a * t * t, 1e-15);
+  e.run(200000);
+  const double grain_weight = e.mass(0) * 9.81;
+  const double piston_weight = 2e-6 * 9.81 + 1e-5;
+  EXPECT_NEAR(e.wall_force(floor).z / -(grain_weight + piston_weight), 1.0, 1e-3);
+  EXPECT_NEAR(e.body(piston).contact_force_N / piston_weight, 1.0, 1e-3);
+  EXPECT_NEAR(e.body(piston).velocity_m_s, 0.0, 1e-6);
+}
+
+}  // namespace
+}  // namespace silotwin::dem
