@@ -3,4 +3,7 @@ silotwin_add_tests(silotwin_dem_tests
   LIBS silotwin_dem
   LABELS dem)
 # The 1e5-step energy-drift run is the slow one (label long); its 1e4-step version runs always.
-set_tests_properties(EnergyLong.ElasticFrictionlessGasConservesEnergyOver1e5Steps PROPERTIES LABELS "dem;long")
+silotwin_add_tests(silotwin_dem_long_tests
+  SOURCES energy_long_test.cpp
+  LIBS silotwin_dem
+  LABELS dem long)

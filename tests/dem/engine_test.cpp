@@ -22,69 +22,11 @@ using testing::Sphere;
 
 constexpr double kR = 0.5e-3, kRho = 2500.0;
 
-// A closed box [0, L]^3 of six planes.
-void AddBox(Engine& e, int mat, double L) {
-  e.add_wall(PlaneWall{{0, 0, 0}, {0, 0, 1}}, mat);
-  e.add_wall(PlaneWall{{0, 0, L}, {0, 0, -1}}, mat);
-  e.add_wall(PlaneWall{{0, 0, 0}, {1, 0, 0}}, mat);
-  e.add_wall(PlaneWall{{L, 0, 0}, {-1, 0, 0}}, mat);
-  e.add_wall(PlaneWall{{0, 0, 0}, {0, 1, 0}}, mat);
-  e.add_wall(PlaneWall{{0, L, 0}, {0, -1, 0}}, mat);
-}
-
-// n grains on a jittered cubic lattice of spacing a (no overlaps), radii in [0.8, 1] kR, random
-// velocities of scale v.
-void AddLatticeGrains(Engine& e, int n_side, double a, double v, unsigned seed, double origin = 0) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1, 1);
-  for (int ix = 0; ix < n_side; ++ix)
-    for (int iy = 0; iy < n_side; ++iy)
-      for (int iz = 0; iz < n_side; ++iz) {
-        const double r = kR * (0.9 + 0.1 * u(rng));
-        const double jitter = 0.5 * (a - 2 * kR);
-        const Vec3 p{origin + a * (ix + 0.5) + jitter * u(rng),
-                     origin + a * (iy + 0.5) + jitter * u(rng),
-                     origin + a * (iz + 0.5) + jitter * u(rng)};
-        e.add_grain(Sphere(p, {v * u(rng), v * u(rng), v * u(rng)}, r, kRho));
-      }
-}
-
-double ElasticGasEnergy(const Engine& e) {
-  return e.kinetic_energy_J() + e.tallies().elastic_normal_J + e.tallies().elastic_tangential_J;
-}
-
-// e = 1, no friction: kinetic plus Hertz elastic energy is conserved; velocity Verlet keeps the
-// error bounded (no drift), at the default step (20 % of the Rayleigh time).
-void CheckEnergyDrift(std::uint64_t steps) {
-  Settings s;
-  s.gravity = {};
-  s.skin_m = 0.2 * kR;
-  const Material m = Glass(1.0, 0.0);
-  s.dt_s = StableStep(m, 0.8 * kR, kRho, 1.0);
-  s.expected_impact_speed_m_s = 1.0;
-  Engine e(s);
-  const int mat = e.add_material(m);
-  const int n_side = 7;  // 343 grains
-  const double a = 2.3 * kR;
-  AddBox(e, mat, n_side * a);
-  AddLatticeGrains(e, n_side, a, 0.5, 7);
-  e.enable_tallies(true);
-  e.step();
-  const double e0 = ElasticGasEnergy(e);
-  double worst = 0;
-  for (std::uint64_t k = 0; k < steps; k += 100) {
-    e.run(100);
-    worst = std::max(worst, std::abs(ElasticGasEnergy(e) - e0) / e0);
-  }
-  // Collisions last ~50 steps at this step and speed; Verlet's energy error per collision is
-  // O(dt^2) and does not accumulate. 1e-3 relative is a tight bound (a drift, or a force
-  // inconsistent with the Hertz potential, breaks it within a few thousand steps).
-  EXPECT_LT(worst, 1e-3) << "over " << steps << " steps";
-  EXPECT_GT(e.list_rebuilds(), 10u);
-}
+using testing::AddBox;
+using testing::AddLatticeGrains;
+using testing::CheckEnergyDrift;
 
 TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(10000); }
-TEST(EnergyLong, ElasticFrictionlessGasConservesEnergyOver1e5Steps) { CheckEnergyDrift(100000); }
 
 // With dissipation, the tallies close the balance: d(KE + PE + E_el) = -(dissipated). A gas of
 // grains collapses into a pile under 10 g. `friction` 0: normal damping only; 0.5: plus the
