@@ -82,6 +82,7 @@ struct WallData {
   std::vector<std::uint32_t> grain;  // grains within skin of the wall (its Verlet list)
   std::vector<Vec3> shear;
   std::vector<ContactConstants> constants;  // per grain material
+  std::vector<std::uint32_t> thread_begin;  // per thread, its first entry (grains sorted by index)
   Vec3 force;
 };
 
@@ -138,7 +139,9 @@ struct Engine::Impl {
   std::vector<std::uint16_t> contact_counts;
   double max_radius = 0;
 
-  using ForceFn = void (Impl::*)(double);
+  // dt_history: 0 for a set-up pass (forces of the current state, springs untouched); kick: apply
+  // the second half kick of velocity Verlet in the same parallel region.
+  using ForceFn = void (Impl::*)(double, bool);
   ForceFn force_fn = nullptr;
   ForceFn force_fn_setup = nullptr;
 
@@ -166,7 +169,7 @@ struct Engine::Impl {
   }
 
   template <class Rolling, class Tally, bool kMixed>
-  void compute_forces(double dt_history);
+  void compute_forces(double dt_history, bool kick);
 
   template <class Rolling, bool kMixed>
   void select_tally() {
@@ -194,7 +197,8 @@ struct Engine::Impl {
   void pair_forces(int t, double dt_history, Tally tally);
   template <class Rolling, class Tally, bool kMixed, class Geometry>
   void wall_forces(WallData& wall, const Geometry& g, double dz, const Vec3& wall_velocity,
-                   double dt_history, Tally tally, ThreadScratch& s, std::size_t wall_index);
+                   double dt_history, Tally tally, ThreadScratch& s, std::size_t wall_index, int t);
+  void second_kick(int t);
 
   double body_dz(int body) const {
     if (body < 0) return 0.0;
@@ -209,7 +213,7 @@ struct Engine::Impl {
   void rebuild(const std::vector<std::uint8_t>* keep);
   void partition_threads();
   void integrate_first();
-  void integrate_second();
+  void finish_bodies();
   void check_watchdogs_after_forces();
   void compute_contact_counts();
   StepCheck check_step() const;
@@ -317,16 +321,16 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
 template <class Rolling, class Tally, bool kMixed, class Geometry>
 void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
                                const Vec3& wall_velocity, double dt_history, Tally tally,
-                               ThreadScratch& s, std::size_t wall_index) {
-  const std::size_t n = wall.grain.size();
+                               ThreadScratch& s, std::size_t wall_index, int t) {
+  const std::size_t k_begin = wall.thread_begin[static_cast<std::size_t>(t)];
+  const std::size_t k_end = wall.thread_begin[static_cast<std::size_t>(t) + 1];
   const std::uint32_t* __restrict gi = wall.grain.data();
   Vec3* __restrict sh = wall.shear.data();
   const ContactConstants* constants = wall.constants.data();
   const double overlap_fraction = settings.max_overlap_fraction;
   Vec3 total{};
   double excess = s.overlap_excess;
-#pragma omp for schedule(static)
-  for (std::size_t k = 0; k < n; ++k) {
+  for (std::size_t k = k_begin; k < k_end; ++k) {
     const std::uint32_t i = gi[k];
     const WallDistance wd = Distance(g, x[i], dz);
     const double ri = radius[i];
@@ -367,15 +371,17 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
 }
 
 template <class Rolling, class Tally, bool kMixed>
-void Engine::Impl::compute_forces(double dt_history) {
+void Engine::Impl::compute_forces(double dt_history, bool kick) {
   const int nt = threads();
   for (auto& s : scratch) {
     s.tally = {};
     s.wall_force.assign(walls.size(), Vec3{});
     s.overlap_excess = -std::numeric_limits<double>::infinity();
+    s.first_bad = kNone;
   }
-  // Walls on bodies, shifted and moving with them; geometry resolved once per wall, not per
-  // contact.
+  // Each thread owns a chunk of grains: it computes the pairs of its rows and the wall contacts of
+  // its grains, then (after one barrier) adds the other threads' ghost contributions to its grains in
+  // thread order and kicks them. One barrier per force evaluation.
 #pragma omp parallel num_threads(nt)
   {
     const int t = ThreadId();
@@ -389,18 +395,6 @@ void Engine::Impl::compute_forces(double dt_history) {
       wall_tally = {&s.tally, settings.dt_s};
     }
     pair_forces<Rolling, PairTally, kMixed>(t, dt_history, pair_tally);
-#pragma omp barrier
-#pragma omp single
-    {
-      for (int u = 0; u < nt; ++u) {
-        const ThreadScratch& g = scratch[static_cast<std::size_t>(u)];
-        const std::uint32_t base = chunk[static_cast<std::size_t>(u) + 1];
-        for (std::size_t k = 0; k < g.ghost_force.size(); ++k) {
-          f[base + k] += g.ghost_force[k];
-          torque[base + k] += g.ghost_torque[k];
-        }
-      }
-    }
     for (std::size_t wi = 0; wi < walls.size(); ++wi) {
       WallData& wall = walls[wi];
       if (!wall.enabled || wall.grain.empty()) continue;
@@ -408,10 +402,25 @@ void Engine::Impl::compute_forces(double dt_history) {
       const Vec3 vw = body_velocity(wall.body);
       std::visit(
           [&](const auto& g) {
-            wall_forces<Rolling, WallTally, kMixed>(wall, g, dz, vw, dt_history, wall_tally, s, wi);
+            wall_forces<Rolling, WallTally, kMixed>(wall, g, dz, vw, dt_history, wall_tally, s, wi, t);
           },
           wall.geometry);
     }
+#pragma omp barrier
+    const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
+    const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
+    for (int u = 0; u < t; ++u) {
+      const ThreadScratch& g = scratch[static_cast<std::size_t>(u)];
+      const std::uint32_t base = chunk[static_cast<std::size_t>(u) + 1];
+      const std::uint32_t lo = std::max(begin, base);
+      const std::uint32_t hi =
+          std::min<std::uint32_t>(end, base + static_cast<std::uint32_t>(g.ghost_force.size()));
+      for (std::uint32_t j = lo; j < hi; ++j) {
+        f[j] += g.ghost_force[j - base];
+        torque[j] += g.ghost_torque[j - base];
+      }
+    }
+    if (kick) second_kick(t);
   }
   // Combine per-thread results in thread order (reproducible for a given thread count).
   for (auto& wall : walls) wall.force = {};
@@ -645,6 +654,14 @@ void Engine::Impl::partition_threads() {
     s.ghost_torque.assign(ghosts, {});
     s.wall_force.assign(walls.size(), {});
   }
+  for (auto& wall : walls) {
+    wall.thread_begin.assign(static_cast<std::size_t>(nt) + 1, 0);
+    for (int t = 0; t <= nt; ++t)
+      wall.thread_begin[static_cast<std::size_t>(t)] = static_cast<std::uint32_t>(
+          std::lower_bound(wall.grain.begin(), wall.grain.end(), chunk[static_cast<std::size_t>(t)]) -
+          wall.grain.begin());
+    wall.thread_begin[static_cast<std::size_t>(nt)] = static_cast<std::uint32_t>(wall.grain.size());
+  }
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -653,15 +670,15 @@ void Engine::Impl::partition_threads() {
 void Engine::Impl::integrate_first() {
   const double dt = settings.dt_s, half = 0.5 * dt;
   const Vec3 g = settings.gravity;
-  const auto n = static_cast<std::ptrdiff_t>(x.size());
   const int nt = threads();
   const bool tally = tallies_on;
 #pragma omp parallel num_threads(nt)
   {
-    ThreadScratch& s = scratch[static_cast<std::size_t>(ThreadId())];
+    const int t = ThreadId();
+    ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
     double max_d2 = 0, work = 0;
-#pragma omp for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
+    for (std::uint32_t i = chunk[static_cast<std::size_t>(t)]; i < end; ++i) {
       v[i] += half * (f[i] * inv_mass[i] + g);
       x[i] += dt * v[i];
       w[i] += (half * inv_inertia[i]) * torque[i];
@@ -692,28 +709,27 @@ void Engine::Impl::integrate_first() {
   if (2 * max_d > settings.skin_m || max_d + wall_moved > settings.skin_m) list_dirty = true;
 }
 
-void Engine::Impl::integrate_second() {
+void Engine::Impl::second_kick(int t) {
   const double half = 0.5 * settings.dt_s;
   const Vec3 g = settings.gravity;
-  const auto n = static_cast<std::ptrdiff_t>(x.size());
-  const int nt = threads();
-#pragma omp parallel num_threads(nt)
-  {
-    ThreadScratch& s = scratch[static_cast<std::size_t>(ThreadId())];
-    std::uint32_t bad = kNone;
-#pragma omp for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-      v[i] += half * (f[i] * inv_mass[i] + g);
-      w[i] += (half * inv_inertia[i]) * torque[i];
-      const double probe =
-          x[i].x + x[i].y + x[i].z + v[i].x + v[i].y + v[i].z + w[i].x + w[i].y + w[i].z;
-      if (!std::isfinite(probe) && bad == kNone) bad = static_cast<std::uint32_t>(i);
-    }
-    s.first_bad = bad;
+  const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
+  const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
+  std::uint32_t bad = kNone;
+  for (std::uint32_t i = begin; i < end; ++i) {
+    v[i] += half * (f[i] * inv_mass[i] + g);
+    w[i] += (half * inv_inertia[i]) * torque[i];
+    const double probe =
+        x[i].x + x[i].y + x[i].z + v[i].x + v[i].y + v[i].z + w[i].x + w[i].y + w[i].z;
+    if (!std::isfinite(probe) && bad == kNone) bad = i;
   }
+  scratch[static_cast<std::size_t>(t)].first_bad = bad;
+}
+
+void Engine::Impl::finish_bodies() {
+  const double half = 0.5 * settings.dt_s;
   for (auto& b : bodies) {
     if (b.spec.fixed) continue;
-    const double force = b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * g.z;
+    const double force = b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * settings.gravity.z;
     b.state.velocity_m_s += half * force / b.spec.mass_kg;
   }
 }
@@ -1019,7 +1035,7 @@ void Engine::step() {
   if (m.scratch.size() != static_cast<std::size_t>(m.threads())) m.rebuild(nullptr);
   if (!m.forces_valid) {
     if (m.list_dirty) m.rebuild(nullptr);
-    (m.*m.force_fn_setup)(0.0);  // forces of the current state; histories untouched
+    (m.*m.force_fn_setup)(0.0, false);  // forces of the current state; histories untouched
     m.check_watchdogs_after_forces();
     m.forces_valid = true;
   }
@@ -1030,8 +1046,8 @@ void Engine::step() {
     if (m.walls[wi].enabled && m.time >= m.walls[wi].off_time_s)
       set_wall_enabled(static_cast<int>(wi), false);
   if (m.list_dirty) m.rebuild(nullptr);
-  (m.*m.force_fn)(m.settings.dt_s);
-  m.integrate_second();
+  (m.*m.force_fn)(m.settings.dt_s, true);
+  m.finish_bodies();
   for (const auto& s : m.scratch)
     if (s.first_bad != kNone)
       throw RunError("DEM watchdog: non-finite position or velocity of " + m.where(s.first_bad));
