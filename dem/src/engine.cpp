@@ -261,55 +261,68 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
   std::fill(s.ghost_force.begin(), s.ghost_force.end(), Vec3{});
   std::fill(s.ghost_torque.begin(), s.ghost_torque.end(), Vec3{});
 
+  // Rows are scanned in batches: a branch-free pass keeps the touching pairs (and clears the springs
+  // of the others), then the contact pass runs over touching pairs only, so the contact/no-contact
+  // test costs no mispredicted branch.
+  constexpr std::uint32_t kBatch = 32;
+  std::uint32_t touching[kBatch];
   for (std::uint32_t i = begin; i < end; ++i) {
     const Vec3 xi = xp[i], vi = vp[i], wi = wp[i];
     const double ri = rp[i], imi = imp[i];
     const ContactConstants* row_constants = kMixed ? &pair[material[i] * nm] : &pair[0];
     const bool i_in = stress && in_region(xi);
     Vec3 fi{}, ti{};
-    for (std::uint32_t k = rs[i]; k < rs[i + 1]; ++k) {
-      const std::uint32_t j = nb[k];
-      const Vec3 d = xi - xp[j];
-      const double rj = rp[j];
-      const double rsum = ri + rj;
-      const double r2 = Norm2(d);
-      if (r2 >= rsum * rsum) {
-        sh[k] = {};
-        continue;
+    for (std::uint32_t kb = rs[i]; kb < rs[i + 1]; kb += kBatch) {
+      const std::uint32_t ke = std::min(rs[i + 1], kb + kBatch);
+      std::uint32_t n_touching = 0;
+      for (std::uint32_t k = kb; k < ke; ++k) {
+        const std::uint32_t j = nb[k];
+        const double rsum = ri + rp[j];
+        const bool touch = Norm2(xi - xp[j]) < rsum * rsum;
+        touching[n_touching] = k;
+        n_touching += touch;
+        sh[k] *= touch ? 1.0 : 0.0;
       }
-      const double r = std::sqrt(r2);
-      law::ContactKinematics kin;
-      kin.en = d * (1.0 / r);
-      kin.deltan = rsum - r;
-      excess = std::max(excess, kin.deltan - overlap_fraction * std::min(ri, rj));
-      kin.reff = ri * rj / rsum;
-      kin.meff = 1.0 / (imi + imp[j]);
-      kin.vr = vi - vp[j];
-      kin.w_sum = ri * wi + rj * wp[j];
-      kin.w_rel = wi - wp[j];
-      kin.arm_i = ri;
-      kin.arm_j = rj;
-      const ContactConstants& c = kMixed ? row_constants[material[j]] : *row_constants;
-      const law::ContactOutput out = law::Interact<Rolling>(c, kin, sh[k], dt_history, tally);
-      if constexpr (Tally::kOn) {
-        const bool j_in = in_region(xp[j]);
-        const double arm =
-            (i_in ? ri - 0.5 * kin.deltan : 0.0) + (j_in ? rj - 0.5 * kin.deltan : 0.0);
-        if (arm != 0) {
-          const double* e = &kin.en.x;
-          const double* F = &out.force.x;
-          for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b) tally.sums->stress[3 * a + b] += arm * e[a] * F[b];
+      for (std::uint32_t m = 0; m < n_touching; ++m) {
+        const std::uint32_t k = touching[m];
+        const std::uint32_t j = nb[k];
+        const Vec3 d = xi - xp[j];
+        const double rj = rp[j];
+        const double rsum = ri + rj;
+        const double r = std::sqrt(Norm2(d));
+        law::ContactKinematics kin;
+        kin.en = d * (1.0 / r);
+        kin.deltan = rsum - r;
+        excess = std::max(excess, kin.deltan - overlap_fraction * std::min(ri, rj));
+        kin.reff = ri * rj / rsum;
+        kin.meff = 1.0 / (imi + imp[j]);
+        kin.vr = vi - vp[j];
+        kin.w_sum = ri * wi + rj * wp[j];
+        kin.w_rel = wi - wp[j];
+        kin.arm_i = ri;
+        kin.arm_j = rj;
+        const ContactConstants& c = kMixed ? row_constants[material[j]] : *row_constants;
+        const law::ContactOutput out = law::Interact<Rolling>(c, kin, sh[k], dt_history, tally);
+        if constexpr (Tally::kOn) {
+          const bool j_in = in_region(xp[j]);
+          const double arm =
+              (i_in ? ri - 0.5 * kin.deltan : 0.0) + (j_in ? rj - 0.5 * kin.deltan : 0.0);
+          if (arm != 0) {
+            const double* e = &kin.en.x;
+            const double* F = &out.force.x;
+            for (int a = 0; a < 3; ++a)
+              for (int b = 0; b < 3; ++b) tally.sums->stress[3 * a + b] += arm * e[a] * F[b];
+          }
         }
-      }
-      fi += out.force;
-      ti += out.torque_i;
-      if (j < end) {
-        fo[j] -= out.force;
-        to[j] += out.torque_j;
-      } else {
-        gf[j - end] -= out.force;
-        gt[j - end] += out.torque_j;
+        fi += out.force;
+        ti += out.torque_i;
+        if (j < end) {
+          fo[j] -= out.force;
+          to[j] += out.torque_j;
+        } else {
+          gf[j - end] -= out.force;
+          gt[j - end] += out.torque_j;
+        }
       }
     }
     fo[i] += fi;
