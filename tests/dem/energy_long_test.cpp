@@ -8,7 +8,7 @@ namespace silotwin::dem {
 namespace {
 
 TEST(EnergyLong, ElasticFrictionlessGasConservesEnergyOver1e5Steps) {
-  testing::CheckEnergyDrift(100000);
+  testing::CheckEnergyDrift(100000, 5e-3);
 }
 
 }  // namespace

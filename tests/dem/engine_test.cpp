@@ -26,7 +26,7 @@ using testing::AddBox;
 using testing::AddLatticeGrains;
 using testing::CheckEnergyDrift;
 
-TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(10000); }
+TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(10000, 1e-3); }
 
 // With dissipation, the tallies close the balance: d(KE + PE + E_el) = -(dissipated). A gas of
 // grains collapses into a pile under 10 g. `friction` 0: normal damping only; 0.5: plus the
