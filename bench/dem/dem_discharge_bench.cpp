@@ -1,16 +1,16 @@
 // The anchor scene of ../shared/anchors/liggghts (in.discharge) in silotwin: a settled packing in a
-// 20 mm silo discharging through a 6 mm orifice; Hertz with tangential history, Y = 70 MPa, nu = 0.25,
-// e = 0.95, mu = 0.5 (walls alike), dt = 2e-6 s, skin 0.3 mm. Grains below the box floor (z < -5 mm,
-// where LIGGGHTS loses them) are removed every 100 steps, like LIGGGHTS' lost atoms.
-// Prints one line: grains, steps, loop seconds, particle-steps/s (initial grains x steps / loop time, as
+// 20 mm silo discharging through a 6 mm orifice; Hertz with tangential history, Y = 70 MPa, nu =
+// 0.25, e = 0.95, mu = 0.5 (walls alike), dt = 2e-6 s, skin 0.3 mm. Grains below the box floor (z <
+// -5 mm, where LIGGGHTS loses them) are removed every 100 steps, like LIGGGHTS' lost atoms. Prints
+// one line: grains, steps, loop seconds, particle-steps/s (initial grains x steps / loop time, as
 // the LIGGGHTS figure), engine bytes per grain and the RSS growth per grain.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <string>
 
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include "silotwin/dem/engine.hpp"
 #include "silotwin/dem/packing.hpp"

@@ -261,9 +261,9 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
   std::fill(s.ghost_force.begin(), s.ghost_force.end(), Vec3{});
   std::fill(s.ghost_torque.begin(), s.ghost_torque.end(), Vec3{});
 
-  // Rows are scanned in batches: a branch-free pass keeps the touching pairs (and clears the springs
-  // of the others), then the contact pass runs over touching pairs only, so the contact/no-contact
-  // test costs no mispredicted branch.
+  // Rows are scanned in batches: a branch-free pass keeps the touching pairs (and clears the
+  // springs of the others), then the contact pass runs over touching pairs only, so the
+  // contact/no-contact test costs no mispredicted branch.
   constexpr std::uint32_t kBatch = 32;
   std::uint32_t touching[kBatch];
   for (std::uint32_t i = begin; i < end; ++i) {
@@ -393,8 +393,8 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
     s.first_bad = kNone;
   }
   // Each thread owns a chunk of grains: it computes the pairs of its rows and the wall contacts of
-  // its grains, then (after one barrier) adds the other threads' ghost contributions to its grains in
-  // thread order and kicks them. One barrier per force evaluation.
+  // its grains, then (after one barrier) adds the other threads' ghost contributions to its grains
+  // in thread order and kicks them. One barrier per force evaluation.
 #pragma omp parallel num_threads(nt)
   {
     const int t = ThreadId();
@@ -415,7 +415,8 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       const Vec3 vw = body_velocity(wall.body);
       std::visit(
           [&](const auto& g) {
-            wall_forces<Rolling, WallTally, kMixed>(wall, g, dz, vw, dt_history, wall_tally, s, wi, t);
+            wall_forces<Rolling, WallTally, kMixed>(wall, g, dz, vw, dt_history, wall_tally, s, wi,
+                                                    t);
           },
           wall.geometry);
     }
@@ -605,8 +606,7 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
 
   // Wall lists, carrying each grain's wall history over.
   std::vector<std::uint32_t> old_slot(n_old, kNone);
-  for (std::size_t wi = 0; wi < walls.size(); ++wi) {
-    WallData& wall = walls[wi];
+  for (WallData& wall : walls) {
     for (std::size_t k = 0; k < wall.grain.size(); ++k)
       old_slot[wall.grain[k]] = static_cast<std::uint32_t>(k);
     std::vector<std::uint32_t> grains;
@@ -670,9 +670,10 @@ void Engine::Impl::partition_threads() {
   for (auto& wall : walls) {
     wall.thread_begin.assign(static_cast<std::size_t>(nt) + 1, 0);
     for (int t = 0; t <= nt; ++t)
-      wall.thread_begin[static_cast<std::size_t>(t)] = static_cast<std::uint32_t>(
-          std::lower_bound(wall.grain.begin(), wall.grain.end(), chunk[static_cast<std::size_t>(t)]) -
-          wall.grain.begin());
+      wall.thread_begin[static_cast<std::size_t>(t)] =
+          static_cast<std::uint32_t>(std::lower_bound(wall.grain.begin(), wall.grain.end(),
+                                                      chunk[static_cast<std::size_t>(t)]) -
+                                     wall.grain.begin());
     wall.thread_begin[static_cast<std::size_t>(nt)] = static_cast<std::uint32_t>(wall.grain.size());
   }
 }
@@ -742,7 +743,8 @@ void Engine::Impl::finish_bodies() {
   const double half = 0.5 * settings.dt_s;
   for (auto& b : bodies) {
     if (b.spec.fixed) continue;
-    const double force = b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * settings.gravity.z;
+    const double force =
+        b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * settings.gravity.z;
     b.state.velocity_m_s += half * force / b.spec.mass_kg;
   }
 }
