@@ -27,7 +27,7 @@ include(cmake/SilotwinCompile.cmake)
 include(cmake/SilotwinDependencies.cmake)
 
 add_subdirectory(core)
-foreach(module dem vision calibration)
+foreach(module dem twin vision calibration)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

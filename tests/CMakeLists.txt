@@ -14,7 +14,7 @@ function(silotwin_add_tests name)
                        PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(module core cli dem vision calibration)
+foreach(module core cli dem twin vision calibration)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
