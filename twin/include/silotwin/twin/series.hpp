@@ -1,0 +1,68 @@
+// The discharge's time series in the shared format (silotwin/core/timeseries.hpp): samples taken at
+// every output step plus the exact crossing times of the grains leaving through the orifice, from
+// which Q is computed with a centred window once the run (or its interruption) ends.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "silotwin/core/timeseries.hpp"
+#include "silotwin/twin/scene.hpp"
+
+namespace silotwin::twin {
+
+// One output step. Grain counts are in real grains (parcels x c^3 when coarse-grained).
+struct Sample {
+  double t_s = 0;   // since the plug was removed
+  double h_mm = 0;  // piston bottom, or the free surface when unforced
+  double N_in_silo = 0;
+  double piston_z_mm = 0;    // NaN without a piston
+  double piston_v_mm_s = 0;  // NaN without a piston
+  double P_bottom_Pa = 0;    // averaged over the output interval
+  double P_mean_Pa = 0;      // averaged over the output interval
+  double W_D_W = 0;          // dissipated energy over the interval / its length
+  double W_in_W = 0;         // work of gravity and load over the interval / its length
+  double E_kin_J = 0;        // grains (translation + rotation) and piston
+  double E_el_J = 0;         // normal + tangential springs
+};
+
+// Energy balance of a discharge, cumulative from the opening of the orifice.
+struct EnergyBalance {
+  double work_in_J = 0;        // gravity (grains and piston) + external load
+  double dissipated_J = 0;     // normal and tangential damping, Coulomb sliding, rolling
+  double delta_kinetic_J = 0;  // of what is in the system now, against the start
+  double delta_elastic_J = 0;
+  double removed_kinetic_J = 0;  // carried out by the grains removed below the base
+  // |in - (dissipated + dKE + dEel + removed)| / in
+  double closure_error() const;
+};
+
+// Q at times `t` from the crossing times: crossings in [t - w/2, t + w/2] over the window, the
+// window clipped to [t_begin, t_end] at the ends of the run. Multiplied by `grains_per_crossing`.
+std::vector<double> FlowFromCrossings(const std::vector<double>& crossings_s,
+                                      const std::vector<double>& t_s, double window_s,
+                                      double t_begin_s, double t_end_s, double grains_per_crossing);
+
+class DischargeRecorder {
+ public:
+  DischargeRecorder() = default;
+  void add_crossing(double t_s) { crossings_.push_back(t_s); }
+  void add_sample(const Sample& s) { samples_.push_back(s); }
+  const std::vector<Sample>& samples() const { return samples_; }
+  const std::vector<double>& crossings() const { return crossings_; }
+  void restore(std::vector<Sample> samples, std::vector<double> crossings) {
+    samples_ = std::move(samples);
+    crossings_ = std::move(crossings);
+  }
+
+  // The run in the shared schema: columns with units and descriptions, the experiment and scene
+  // verbatim, the scaling knobs and the Q window in numbers, provenance stamped. `t_end_s` is the
+  // simulated discharge time reached.
+  Run build(const Scene& scene, double t_end_s, const EnergyBalance& balance) const;
+
+ private:
+  std::vector<Sample> samples_;
+  std::vector<double> crossings_;  // since the opening, s; one per parcel
+};
+
+}  // namespace silotwin::twin
