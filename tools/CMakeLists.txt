@@ -2,3 +2,5 @@
 add_executable(silotwin silotwin.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog)
 target_sources(silotwin PRIVATE check.cpp)
+target_sources(silotwin PRIVATE simulate.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_twin)

@@ -3,6 +3,8 @@
 add_library(silotwin_twin
   src/scene.cpp
   src/series.cpp
-  src/snapshot.cpp)
+  src/simulate.cpp
+  src/snapshot.cpp
+  src/state_io.cpp)
 target_include_directories(silotwin_twin PUBLIC include)
-target_link_libraries(silotwin_twin PUBLIC silotwin_core PRIVATE fmt::fmt spdlog::spdlog)
+target_link_libraries(silotwin_twin PUBLIC silotwin_core silotwin_dem PRIVATE fmt::fmt spdlog::spdlog)

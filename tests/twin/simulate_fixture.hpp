@@ -1,0 +1,104 @@
+// Small silo scenes for the twin's tests: a 16 mm tube of 1 mm grains, stiffness softened 100x
+// (Beverloo's Q does not depend on stiffness; the step grows 10x), written to a per-test folder.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <optional>
+
+#include <fmt/format.h>
+
+#include "silotwin/core/timeseries.hpp"
+#include "silotwin/twin/scene.hpp"
+#include "silotwin/twin/simulate.hpp"
+
+namespace silotwin::twin {
+
+struct SceneOptions {
+  double orifice_mm = 6.0;
+  double fill_mm = 12.0;
+  double silo_mm = 16.0;
+  double fraction = 0.6;
+  double duration_s = 0.3;
+  std::string until = "time";
+  bool piston = false;
+  double overweight_g = 0;
+  long long seed = 1;
+  int threads = 1;
+  double softening = 100;
+};
+
+class SimulateTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("silotwin_simulate_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) std::filesystem::remove_all(dir_);
+  }
+
+  Scene MakeScene(const SceneOptions& o, const std::string& name) {
+    const std::string exp = name + "_exp.toml";
+    std::ofstream(dir_ / exp) << fmt::format(
+        "[silo]\ndiameter_mm = {}\norifice_mm = {}\nheight_mm = 80.0\n[grains]\ndiameter_mm = 1.0\n"
+        "density_kg_m3 = 2500.0\nbulk_density_kg_m3 = 1475.0\n[piston]\nheight_mm = 10.0\n"
+        "diameter_mm = {}\nmass_g = 10.0\n",
+        o.silo_mm, o.orifice_mm, o.silo_mm - 0.5);
+    std::string text = fmt::format(
+        "experiment = \"{}\"\n[material]\nyoung_modulus_Pa = 70e6\npoisson_ratio = 0.25\n"
+        "restitution = 0.95\nfriction = 0.5\n[time_step]\nfraction_of_limit = {}\n[fill]\n"
+        "height_mm = {}\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\nstall_s = 0.05\n"
+        "threads = {}\n[output]\ninterval_s = 0.01\nQ_window_s = 0.05\n[scaling]\n"
+        "stiffness_softening = {}\n",
+        exp, o.fraction, o.fill_mm, o.seed, o.until, o.duration_s, o.threads, o.softening);
+    if (o.piston)
+      text += fmt::format("[piston]\npresent = true\noverweight_g = {}\nsettle_s = 0.02\n",
+                          o.overweight_g);
+    std::ofstream(dir_ / (name + ".toml")) << text;
+    return LoadScene(dir_ / (name + ".toml"));
+  }
+
+  SimulateSummary Run(const Scene& scene, const std::string& out,
+                      std::optional<double> interrupt_after_s = std::nullopt, bool resume = false) {
+    SimulateOptions o;
+    o.output = dir_ / out;
+    o.packing_cache = dir_ / "packings";
+    o.interrupt_after_s = interrupt_after_s;
+    o.resume = resume;
+    return Simulate(scene, o);
+  }
+  silotwin::Run Series(const std::string& out) { return ReadRuns(dir_ / out).at(0); }
+
+  std::filesystem::path dir_;
+};
+
+// Count of crossings of a run between two times, from its Q and the window (Q integrates back to
+// the counts only approximately; we use the recorded number of grains in the silo instead).
+inline double GrainsOut(const silotwin::Run& r, double t0, double t1) {
+  const auto& t = r.at("t_s").values;
+  const auto& n = r.at("N_in_silo").values;
+  auto at = [&](double time) {
+    const auto it = std::lower_bound(t.begin(), t.end(), time - 1e-9);
+    return n[static_cast<std::size_t>(
+        std::min<std::ptrdiff_t>(it - t.begin(), static_cast<std::ptrdiff_t>(t.size()) - 1))];
+  };
+  return at(t0) - at(t1);
+}
+
+inline double MeanOf(const silotwin::Run& r, const std::string& column, double t0, double t1) {
+  const auto& t = r.at("t_s").values;
+  const auto& v = r.at(column).values;
+  double sum = 0;
+  int n = 0;
+  for (std::size_t i = 0; i < t.size(); ++i)
+    if (t[i] >= t0 && t[i] <= t1) sum += v[i], ++n;
+  return n ? sum / n : std::nan("");
+}
+
+}  // namespace silotwin::twin

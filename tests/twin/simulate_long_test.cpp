@@ -1,0 +1,126 @@
+// The silo twin against published laws, in runs too long for the sanitizer suite (label `long`):
+// Beverloo's law over three orifices and the forced discharge's rising pressure and flow. Quicker
+// checks of the same machinery run unlabelled in simulate_test.cpp.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <numeric>
+
+#include "silotwin/core/toml_reader.hpp"
+#include "simulate_fixture.hpp"
+
+namespace silotwin::twin {
+namespace {
+
+// Beverloo: Q for three orifices fits C (rho_b/m) sqrt(g) (D - k d)^(5/2) with C and k in the
+// published ranges (C 0.5-0.7, k 1.4-3). Q^(2/5) is linear in D: the slope gives C, the root k d.
+TEST_F(SimulateTest, BeverlooLawOverThreeOrifices) {
+  std::vector<double> D = {5.0, 6.0, 7.0}, q;
+  double n_density = 0;
+  for (double d : D) {
+    SceneOptions o;
+    o.orifice_mm = d;
+    o.fill_mm = 14;
+    o.duration_s = 0.3;
+    const Scene scene = MakeScene(o, fmt::format("bev{}", d));
+    n_density = scene.experiment.number_density_per_m3();
+    const SimulateSummary s = Run(scene, fmt::format("bev{}.h5", d));
+    ASSERT_TRUE(s.finished);
+    const silotwin::Run r = Series(fmt::format("bev{}.h5", d));
+    q.push_back(GrainsOut(r, 0.05, 0.3) / 0.25);
+    EXPECT_EQ(s.packing_reused, d != D.front());  // the orifice is not part of the key
+  }
+  // Least squares of y = Q^(2/5) against D (m).
+  std::vector<double> y;
+  for (double v : q) y.push_back(std::pow(v, 0.4));
+  const double mx = std::accumulate(D.begin(), D.end(), 0.0) / 3 * 1e-3;
+  const double my = std::accumulate(y.begin(), y.end(), 0.0) / 3;
+  double sxy = 0, sxx = 0;
+  for (int i = 0; i < 3; ++i) {
+    sxy += (D[i] * 1e-3 - mx) * (y[i] - my);
+    sxx += (D[i] * 1e-3 - mx) * (D[i] * 1e-3 - mx);
+  }
+  const double slope = sxy / sxx;
+  const double root_m = mx - my / slope;  // D where Q vanishes: k d
+  const double k = root_m / 1e-3;
+  const double C = std::pow(slope, 2.5) / (n_density * std::sqrt(9.81));
+  RecordProperty("beverloo_C", std::to_string(C));
+  RecordProperty("beverloo_k", std::to_string(k));
+  std::printf("Beverloo fit: Q = %.0f %.0f %.0f /s -> C = %.3f, k = %.2f\n", q[0], q[1], q[2], C,
+              k);
+  EXPECT_GT(C, 0.5);
+  EXPECT_LT(C, 0.75);
+  EXPECT_GT(k, 1.2);
+  EXPECT_LT(k, 3.0);
+}
+
+// Forced: with the piston and an overweight the bottom pressure rises during the discharge, and Q
+// rises; a heavier overweight gives a larger rise.
+TEST_F(SimulateTest, ForcedDischargeRaisesPressureAndFlow) {
+  std::vector<double> rise_p, rise_q;
+  for (double overweight : {10.0, 40.0}) {
+    SceneOptions o;
+    o.fill_mm = 24;
+    o.orifice_mm = 6;
+    o.duration_s = 0.5;
+    o.piston = true;
+    o.overweight_g = overweight;
+    o.softening = 30;  // under 2.4 kPa a 100x softer contact would overlap by 13 % of the radius
+    const Scene scene = MakeScene(o, fmt::format("forced{}", overweight));
+    ASSERT_TRUE(Run(scene, fmt::format("forced{}.h5", overweight)).finished);
+    const silotwin::Run r = Series(fmt::format("forced{}.h5", overweight));
+    const double p0 = MeanOf(r, "P_bottom_Pa", 0.05, 0.15), p1 = MeanOf(r, "P_bottom_Pa", 0.4, 0.5);
+    const double q0 = GrainsOut(r, 0.05, 0.2) / 0.15, q1 = GrainsOut(r, 0.35, 0.5) / 0.15;
+    std::printf("overweight %g g: P_bottom %.0f -> %.0f Pa, Q %.0f -> %.0f /s\n", overweight, p0,
+                p1, q0, q1);
+    rise_p.push_back(p1 - p0);
+    rise_q.push_back(q1 - q0);
+  }
+  EXPECT_GT(rise_p[1], 0);
+  EXPECT_GT(rise_p[1], rise_p[0]);
+  EXPECT_GT(rise_q[1], 0);
+}
+
+// The LIGGGHTS anchor scene (data_samples/scenes/liggghts_reference.toml: LIGGGHTS' own settled
+// packing, same contact law and step) discharges at LIGGGHTS' rate. The golden file is LIGGGHTS'
+// n_in_silo(t) (bench/twin/liggghts_reference.sh); both rates are least-squares slopes of the
+// grains left over 0.02-0.12 s, and must agree within 3 sigma of the combined counting noise
+// (sigma^2 = n_silotwin + n_liggghts for Poisson-like counts, over the window's length).
+TEST_F(SimulateTest, LiggghtsAnchorSceneGivesTheSameFlowRate) {
+  const std::filesystem::path scenes = SILOTWIN_SOURCE_DIR "/data_samples/scenes";
+  std::string text = ReadTextFile(scenes / "liggghts_reference.toml");
+  text.replace(text.find("duration_s = 0.3"), 16, "duration_s = 0.12");
+  const Scene scene = ParseScene(text, (scenes / "liggghts_reference.toml").string(), scenes);
+  ASSERT_TRUE(Run(scene, "ref.h5").finished);
+  const silotwin::Run r = Series("ref.h5");
+
+  // Least-squares slope of n(t) over [t0, t1].
+  auto rate = [](const std::vector<double>& t, const std::vector<double>& n, double t0, double t1) {
+    double st = 0, sn = 0, stt = 0, stn = 0, k = 0;
+    for (std::size_t i = 0; i < t.size(); ++i)
+      if (t[i] >= t0 && t[i] <= t1)
+        st += t[i], sn += n[i], stt += t[i] * t[i], stn += t[i] * n[i], ++k;
+    return -(k * stn - st * sn) / (k * stt - st * st);
+  };
+  std::vector<double> lt, ln;
+  std::ifstream golden(SILOTWIN_SOURCE_DIR "/tests/twin/golden/liggghts_dis_D6.csv");
+  std::string line;
+  std::getline(golden, line);  // header t_s,n_in_silo,n_atoms_in_box
+  while (std::getline(golden, line)) {
+    double t = 0, n = 0;
+    if (std::sscanf(line.c_str(), "%lf,%lf", &t, &n) == 2) lt.push_back(t), ln.push_back(n);
+  }
+  ASSERT_GT(lt.size(), 100u);
+  const double t0 = 0.02, t1 = 0.12;
+  const double q_liggghts = rate(lt, ln, t0, t1);
+  const double q_silotwin = rate(r.at("t_s").values, r.at("N_in_silo").values, t0, t1);
+  const double sigma = std::sqrt((q_liggghts + q_silotwin) * (t1 - t0)) / (t1 - t0);
+  std::printf("anchor scene Q over %.2f-%.2f s: silotwin %.0f /s, LIGGGHTS %.0f /s (sigma %.0f)\n",
+              t0, t1, q_silotwin, q_liggghts, sigma);
+  EXPECT_LT(std::abs(q_silotwin - q_liggghts), 3 * sigma);
+}
+
+}  // namespace
+}  // namespace silotwin::twin

@@ -1,0 +1,73 @@
+// The silo twin: a scene replayed in the DEM engine, from the fill to the end of the discharge.
+//
+//   fill       the parcels are placed at once on a jittered loose lattice in the tube (or imported
+//              from an "x y z r" packing) and fall onto the plug (a full plane at the base) until
+//              the kinetic energy per parcel is below the scene's criterion. The settled packing is
+//              saved in the packing cache under a key of everything that determines it; a later run
+//              with the same key starts from it.
+//   piston     (if present) placed just above the highest grain and released onto the column with a
+//              viscous drag on it for [piston] settle_s, the plug still closed.
+//   discharge  the plug is swapped for the base plate with its orifice; grains whose centre crosses
+//              the base plane are counted at their (interpolated) crossing time and removed once
+//              they are a diameter below it; samples every [output] interval_s; stops by [run]
+//              until.
+// The energy balance (work of gravity and load = dissipation + change of kinetic and elastic energy
+// + kinetic energy carried out by removed grains) is computed from the opening on and reported.
+//
+// Interruption (the flag, e.g. set by SIGINT/SIGTERM) saves the full state to RUN.h5.resume and the
+// series so far to RUN.h5; `resume` continues bit-exactly from that state (same scene, same
+// threads).
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "silotwin/twin/scene.hpp"
+
+namespace silotwin::twin {
+
+struct SimulateOptions {
+  std::filesystem::path output;                  // RUN.h5 (snapshots: RUN.xdmf, RUN.snapshots/)
+  std::optional<std::filesystem::path> csv;      // CSV export of the series
+  std::filesystem::path packing_cache;           // folder of settled packings
+  bool resume = false;                           // continue from RUN.h5.resume
+  const std::atomic<bool>* interrupt = nullptr;  // polled every step: save state and stop
+  // Behave as if interrupted once this much simulated time (fill included) has passed (tests).
+  std::optional<double> interrupt_after_s;
+  bool progress = true;
+};
+
+struct SimulateSummary {
+  bool finished = false;  // false: interrupted, state saved for --resume
+  std::string stop_reason;
+  std::size_t parcels = 0;  // simulated at the opening of the orifice
+  double dt_s = 0;
+  std::uint64_t steps = 0;   // engine steps, fill included
+  double fill_time_s = 0;    // simulated time to settle (and place the piston)
+  double t_end_s = 0;        // discharge time reached
+  double grains_out = 0;     // real grains through the orifice
+  double mean_Q_per_s = 0;   // over the middle of the discharge: 20 % to 80 % of the grains out
+  double closure_error = 0;  // |in - out| / in of the energy balance
+  double wall_s = 0;         // this invocation
+  double particle_steps_per_s = 0;
+  bool packing_reused = false;
+  std::filesystem::path packing_file;
+  std::filesystem::path resume_file;  // where an interrupted run left its state
+};
+
+SimulateSummary Simulate(const Scene& scene, const SimulateOptions& options);
+
+// The packing key: a hash of everything that determines the settled packing, and the canonical text
+// it hashes (stored in the packing file so that a reader sees what it was made from).
+std::string PackingKeyText(const Scene& scene, double dt_s);
+std::string PackingKey(const Scene& scene, double dt_s);
+// The time step a scene runs at: [time_step] step_s, or fraction_of_limit of the engine's stable
+// step for the scene's smallest grain at its fastest expected impact.
+double SceneTimeStep(const Scene& scene);
+
+std::filesystem::path ResumeFileFor(const std::filesystem::path& output);
+
+}  // namespace silotwin::twin
