@@ -53,10 +53,11 @@ class SimulateTest : public ::testing::Test {
     std::string text = fmt::format(
         "experiment = \"{}\"\n[material]\nyoung_modulus_Pa = 70e6\npoisson_ratio = 0.25\n"
         "restitution = 0.95\nfriction = 0.5\n[time_step]\nfraction_of_limit = {}\n[fill]\n"
-        "height_mm = {}\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\nstall_s = 0.05\n"
+        "height_mm = {}\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\nstall_s = {}\n"
         "threads = {}\n[output]\ninterval_s = 0.01\nQ_window_s = 0.05\n[scaling]\n"
         "stiffness_softening = {}\n",
-        exp, o.fraction, o.fill_mm, o.seed, o.until, o.duration_s, o.threads, o.softening);
+        exp, o.fraction, o.fill_mm, o.seed, o.until, o.duration_s, std::min(0.05, o.duration_s / 2),
+        o.threads, o.softening);
     if (o.piston)
       text += fmt::format("[piston]\npresent = true\noverweight_g = {}\nsettle_s = 0.02\n",
                           o.overweight_g);

@@ -789,7 +789,7 @@ void Simulation::load_resume() {
   snapshots_.restore(std::move(entries));
   // The piston's drag load and the stress region are set-up, not state: set them again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
-    t_.engine.set_body_load(t_.piston, 0.0);
+    if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
     t_.engine.enable_tallies(true);
     dem::StressRegion region;
     region.radius = tube_radius_;
@@ -816,7 +816,7 @@ SimulateSummary Simulation::run() {
   sum.stop_reason = done ? stop_reason_ : "interrupted";
   sum.parcels = b_.parcels_at_open;
   sum.dt_s = dt_;
-  sum.steps = t_.engine.step_count();
+  sum.steps = steps_this_run_;
   sum.fill_time_s = b_.fill_time_s;
   sum.t_end_s = b_.t_open_s > 0 ? since_open() : 0;
   sum.grains_out = static_cast<double>(rec_.crossings().size()) * s_.grains_per_parcel();

@@ -45,7 +45,7 @@ struct SimulateSummary {
   std::string stop_reason;
   std::size_t parcels = 0;  // simulated at the opening of the orifice
   double dt_s = 0;
-  std::uint64_t steps = 0;   // engine steps, fill included
+  std::uint64_t steps = 0;   // engine steps run by this invocation (a reused packing's not counted)
   double fill_time_s = 0;    // simulated time to settle (and place the piston)
   double t_end_s = 0;        // discharge time reached
   double grains_out = 0;     // real grains through the orifice
