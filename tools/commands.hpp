@@ -12,5 +12,6 @@ using CommandRunner = std::function<int()>;
 
 CommandRunner SetupCheck(CLI::App& cmd);
 CommandRunner SetupSimulate(CLI::App& cmd);
+CommandRunner SetupReport(CLI::App& cmd);
 
 }  // namespace silotwin::cli
