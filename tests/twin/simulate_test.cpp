@@ -40,7 +40,7 @@ TEST_F(SimulateTest, EnergyBalanceClosesToAPercentAndAHalf) {
   const silotwin::Run r = Series("energy.h5");
   const double in = r.numbers.at("energy_in_J");
   EXPECT_GT(in, 0);
-  EXPECT_LT(s.closure_error, 0.01)
+  EXPECT_LT(s.closure_error, kClosureTolerance)
       << "in " << in << " J, dissipated " << r.numbers.at("energy_dissipated_J") << " J";
   EXPECT_EQ(r.numbers.at("energy_closure_error"), s.closure_error);
 }
