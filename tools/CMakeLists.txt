@@ -5,3 +5,5 @@ target_sources(silotwin PRIVATE check.cpp)
 add_subdirectory(report)  # silotwin_report and its plotly.js asset
 target_sources(silotwin PRIVATE report.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_report)
+target_sources(silotwin PRIVATE simulate.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_twin)

@@ -11,6 +11,7 @@ namespace silotwin::cli {
 using CommandRunner = std::function<int()>;
 
 CommandRunner SetupCheck(CLI::App& cmd);
+CommandRunner SetupSimulate(CLI::App& cmd);
 CommandRunner SetupReport(CLI::App& cmd);
 
 }  // namespace silotwin::cli
