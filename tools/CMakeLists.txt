@@ -2,3 +2,5 @@
 add_executable(silotwin silotwin.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog)
 target_sources(silotwin PRIVATE check.cpp)
+target_sources(silotwin PRIVATE fit.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_calibration nlohmann_json::nlohmann_json fmt::fmt)

@@ -11,5 +11,6 @@ namespace silotwin::cli {
 using CommandRunner = std::function<int()>;
 
 CommandRunner SetupCheck(CLI::App& cmd);
+CommandRunner SetupFit(CLI::App& cmd);
 
 }  // namespace silotwin::cli

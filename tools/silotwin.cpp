@@ -32,7 +32,7 @@ const Subcommand kSubcommands[] = {
     {"track", "track the piston in videos: h(t) and Q(t) into the time-series format", nullptr},
     {"simulate", "replay an experiment in the DEM engine (scene file -> time series)", nullptr},
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres", nullptr},
-    {"fit", "fit Beverloo or the dissipation master curve to runs", nullptr},
+    {"fit", "fit Beverloo or the dissipation master curve to runs", silotwin::cli::SetupFit},
     {"report", "write the HTML report: experiment and simulation side by side", nullptr},
     {"render", "render synthetic experiment videos with exact ground truth", nullptr},
 };
