@@ -1,9 +1,18 @@
 # silotwin_calibration: the fitted laws (Beverloo, dissipation master curve) and the DEM calibration
 # driven by Ceres over a ReplayModel.
 add_library(silotwin_calibration
+  src/curve_residuals.cpp
+  src/dem_calibration.cpp
+  src/evaluation_cache.cpp
   src/fitted_laws.cpp
   src/flow_window.cpp)
 target_include_directories(silotwin_calibration PUBLIC include)
 target_link_libraries(silotwin_calibration
   PUBLIC silotwin_core silotwin_flags
   PRIVATE Ceres::ceres Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads)
+# GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
+# small dense eigen-solver is inlined with -march=native; it is not in our code.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/dem_calibration.cpp PROPERTIES COMPILE_OPTIONS
+                              "-Wno-maybe-uninitialized")
+endif()

@@ -1,0 +1,69 @@
+// Residuals that compare a simulated run with a measured one like with like.
+//
+// Q(h): the window (flow_window.hpp) of the measured run fixes a range of column height
+// [h_bottom, h_top]; it is cut into `h_cells` equal cells, and in each cell the measured and the
+// simulated Q are the means of their samples whose h falls in it. The cell's error is the standard
+// error of the measured mean: the per-sample error (the run's Q_err_per_s column, e.g. the repeat
+// spread of an averaged run, else the scatter of the samples about their cell mean) divided by the
+// square root of the effective number of samples, n (1 - rho) / (1 + rho), with rho the lag-one
+// autocorrelation of that scatter (neighbouring samples of a sliding-window Q are not independent).
+// The simulated mean has the same kind of noise; its error, taken once from the start point's
+// replay (so that the weights do not move with the parameters), is added in quadrature.
+//
+// h(t) (optional): the time each run takes to fall from h_top to h at the same cell heights,
+// weighted by the error of h (h_err_mm column, else one camera pixel) over the local descent speed.
+// It is the integral of 1/Q(h), so using both double-counts the same information; Q(h) is the
+// default.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "silotwin/calibration/flow_window.hpp"
+#include "silotwin/calibration/replay_model.hpp"
+#include "silotwin/core/timeseries.hpp"
+
+namespace silotwin::calib {
+
+struct ResidualOptions {
+  WindowOptions window;
+  std::size_t h_cells = 20;
+  bool use_Q_of_h = true;
+  bool use_h_of_t = false;
+};
+
+// The mean of Q in each h cell and its standard error.
+struct CellMeans {
+  std::vector<double> Q;
+  std::vector<double> Q_err;
+  std::vector<double> t_s;  // mean time in the cell, for h(t)
+  std::vector<std::size_t> samples;
+};
+
+struct MeasuredTarget {
+  std::string run;
+  ReplayCondition condition;
+  FlowWindow window;
+  double h_top_mm = 0, h_bottom_mm = 0;
+  std::vector<double> h_cell_mm;  // cell centres, top to bottom
+  CellMeans measured;
+  double h_err_mm = 0;            // for h(t)
+  std::vector<double> sim_Q_err;  // the simulation's own noise per cell (set from the start replay)
+  ReplayStop stop;                // a replay may stop once the window is covered
+  std::size_t residual_count(const ResidualOptions& o) const;
+};
+
+// Cells means of a run over [h_bottom, h_top] with `cells` cells; RunError naming the run if a cell
+// holds no sample (the run does not cover the window). Needs t_s, h_mm and Q_per_s.
+CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells);
+
+// InputError naming the run for a missing experiment, an unusable window (empty, all transient) or
+// missing columns.
+MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options);
+
+// Weighted residuals (simulated - measured) / error, Q(h) first, then h(t). RunError if the
+// simulated run does not cover the window.
+std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
+                                      const ResidualOptions& options);
+
+}  // namespace silotwin::calib

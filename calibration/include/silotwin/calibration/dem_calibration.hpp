@@ -1,0 +1,83 @@
+// The DEM calibration: Ceres fits material parameters of a ReplayModel so that its replays match
+// measured runs (Q(h), optionally h(t); curve_residuals.hpp), jointly over several runs.
+//
+// A replay is expensive and slightly noisy (two nearby parameter points give different packings'
+// worth of fluctuation), so:
+// - every replay starts from the model's settled packing; an evaluation of a parameter point runs
+//   the replays of all measured conditions, and the points Ceres needs at once (a derivative
+//   stencil) run in parallel on `jobs` threads;
+// - derivatives are central differences on a star stencil in the parameters' own scale (linear for
+//   friction, logarithmic for stiffness), with steps that start large (0.05 in friction, a factor
+//   1.5 in stiffness) and double until the change they produce is `min_signal_to_noise` times the
+//   replay noise the stencil would see (the simulated Q's own cell errors), so a derivative never
+//   measures noise; the stencil is clamped into the bounds;
+// - each replay stops as soon as the window is covered (ReplayStop), and every replay goes into a
+//   persistent cache (evaluation_cache.hpp) that a restarted calibration reuses;
+// - Ceres (Levenberg-Marquardt, bounds) drives the search over thin per-observation residuals fed
+// by
+//   an EvaluationCallback; each observation has a Huber loss at `huber_sigmas` standard errors, so
+//   a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
+//   fitted as least squares;
+// - identifiability comes from the eigen-decomposition of J^T J in coordinates scaled to each
+//   parameter's bounds: a parameter whose standard error spans more than `flat_fraction` of its
+//   range (or that lies along such a flat direction) is reported as not identifiable, with the
+//   direction.
+// Bad input (no measured runs, a run from another apparatus, unknown parameters, bounds that
+// exclude the start, unusable windows) is an InputError; a replay that fails at the start is a
+// RunError; a replay that fails later is recorded in the history and its step rejected.
+#pragma once
+
+#include <filesystem>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "silotwin/calibration/curve_residuals.hpp"
+#include "silotwin/calibration/replay_model.hpp"
+#include "silotwin/core/calibration_file.hpp"
+
+namespace silotwin::calib {
+
+enum class ParameterScale { kLinear, kLog };
+
+struct ParameterSpec {
+  std::string name;
+  std::string unit;
+  double start = 0;
+  double lower = 0;
+  double upper = 0;
+  ParameterScale scale = ParameterScale::kLinear;
+  double step = 0;      // initial derivative step in the parameter's scale (ln for kLog)
+  double max_step = 0;  // the step never grows beyond this
+  // The standard error (in its scale) beyond which the parameter is reported as not identifiable.
+  double resolution = 0;
+};
+
+// Defaults for a parameter the calibration knows: friction, wall_friction, restitution (linear),
+// young_modulus_Pa (log; "young" is accepted as its short name). InputError for any other name.
+ParameterSpec KnownParameter(const std::string& name, double start);
+
+// From the CLI: "friction,young" and bounds "friction=0.1:1.0,young=1e6:1e9" (optional). Starts
+// are the model's own values. InputError for unknown names, malformed bounds, bounds that exclude
+// the start.
+std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const std::string& bounds,
+                                           const ReplayModel& model);
+
+struct CalibrationOptions {
+  std::vector<ParameterSpec> parameters;
+  ResidualOptions residuals;
+  unsigned jobs = 2;
+  int max_iterations = 12;
+  std::filesystem::path cache_file;  // empty: in memory only
+  double huber_sigmas = 3.0;
+  double min_signal_to_noise = 3.0;
+};
+
+CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measured,
+                            const CalibrationOptions& options);
+
+// A human-readable account: parameters with errors (or why they are not identifiable), the
+// correlation, the fit per run and the cost of the calibration (evaluations, replays, time).
+std::string Summarize(const CalibrationResult& result);
+
+}  // namespace silotwin::calib

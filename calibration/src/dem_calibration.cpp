@@ -1,0 +1,876 @@
+#include "silotwin/calibration/dem_calibration.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <Eigen/Dense>
+
+#include "silotwin/calibration/evaluation_cache.hpp"
+#include "silotwin/calibration/fitted_laws.hpp"
+#include "silotwin/core/error.hpp"
+#include "silotwin/core/progress.hpp"
+
+namespace silotwin::calib {
+
+// ---- parameters --------------------------------------------------------------------------------
+
+ParameterSpec KnownParameter(const std::string& name, double start) {
+  ParameterSpec p;
+  p.start = start;
+  if (name == "friction" || name == "wall_friction") {
+    p = {name, "1", start, 0.05, 1.5, ParameterScale::kLinear, 0.05, 0.2, 0.1};
+  } else if (name == "restitution") {
+    p = {name, "1", start, 0.1, 0.99, ParameterScale::kLinear, 0.05, 0.2, 0.1};
+  } else if (name == "young_modulus_Pa" || name == "young") {
+    p = {"young_modulus_Pa",   "Pa",          start,         1e5,          1e11,
+         ParameterScale::kLog, std::log(1.5), std::log(8.0), std::log(2.0)};
+  } else {
+    throw InputError(
+        fmt::format("--fit: unknown parameter '{}' (known: friction, wall_friction, "
+                    "restitution, young)",
+                    name));
+  }
+  return p;
+}
+
+namespace {
+
+std::vector<std::string> Split(const std::string& text, char sep) {
+  std::vector<std::string> parts;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, sep))
+    if (!part.empty()) parts.push_back(part);
+  return parts;
+}
+
+double ParseNumber(const std::string& text, const std::string& where) {
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used == text.size() && std::isfinite(v)) return v;
+  } catch (const std::exception&) {
+  }
+  throw InputError(fmt::format("--bounds {}: '{}' is not a number", where, text));
+}
+
+void CheckSpec(const ParameterSpec& p) {
+  if (!(p.lower < p.upper))
+    throw InputError(
+        fmt::format("--bounds {}: lower {:g} must be below upper {:g}", p.name, p.lower, p.upper));
+  if (p.scale == ParameterScale::kLog && !(p.lower > 0))
+    throw InputError(fmt::format("--bounds {}: must be > 0 (fitted on a log scale)", p.name));
+  if (!(p.start >= p.lower && p.start <= p.upper))
+    throw InputError(fmt::format("--bounds {}: the start {:g} lies outside [{:g}, {:g}]", p.name,
+                                 p.start, p.lower, p.upper));
+  if (!(p.resolution > 0))
+    throw InputError(fmt::format("{}: resolution {:g} must be > 0", p.name, p.resolution));
+  if (!(p.step > 0) || !(p.max_step >= p.step))
+    throw InputError(fmt::format("{}: derivative step {:g} must be > 0 and <= its maximum {:g}",
+                                 p.name, p.step, p.max_step));
+}
+
+}  // namespace
+
+std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const std::string& bounds,
+                                           const ReplayModel& model) {
+  std::vector<ParameterSpec> specs;
+  std::set<std::string> seen;
+  for (const auto& name : Split(fit_list, ',')) {
+    ParameterSpec p = KnownParameter(name, 0);
+    if (!model.has_parameter(p.name))
+      throw InputError(fmt::format("--fit: the scene cannot vary '{}'", p.name));
+    if (!seen.insert(p.name).second)
+      throw InputError(fmt::format("--fit: '{}' is listed twice", p.name));
+    p.start = model.parameter_value(p.name);
+    specs.push_back(p);
+  }
+  if (specs.empty()) throw InputError("--fit: no parameter to fit");
+  for (const auto& item : Split(bounds, ',')) {
+    const auto eq = item.find('='), colon = item.find(':');
+    if (eq == std::string::npos || colon == std::string::npos || colon < eq)
+      throw InputError(fmt::format("--bounds: '{}' is not NAME=LOWER:UPPER", item));
+    std::string name = item.substr(0, eq);
+    if (name == "young") name = "young_modulus_Pa";
+    auto it =
+        std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
+    if (it == specs.end())
+      throw InputError(fmt::format("--bounds: '{}' is not a fitted parameter", name));
+    it->lower = ParseNumber(item.substr(eq + 1, colon - eq - 1), name);
+    it->upper = ParseNumber(item.substr(colon + 1), name);
+  }
+  for (const auto& p : specs) CheckSpec(p);
+  return specs;
+}
+
+namespace {
+
+// ---- coordinates: Ceres works in u (theta, or ln theta) ---------------------------------------
+
+double ToInternal(const ParameterSpec& p, double theta) {
+  return p.scale == ParameterScale::kLog ? std::log(theta) : theta;
+}
+double ToPhysical(const ParameterSpec& p, double u) {
+  return p.scale == ParameterScale::kLog ? std::exp(u) : u;
+}
+
+enum class Role { kStart = 0, kTrial = 1, kStencil = 2, kFinal = 3 };
+
+// One parameter point: the replays of every condition and the residuals they give.
+struct PointResult {
+  bool ok = false;
+  std::string error;
+  std::vector<double> residuals;
+  std::vector<Run> replays;  // per condition
+};
+
+// Runs replays (through the cache, in parallel), turns them into residuals and keeps the history.
+class Evaluator {
+ public:
+  Evaluator(const ReplayModel& model, std::vector<MeasuredTarget>& targets,
+            const CalibrationOptions& options)
+      : model_(model),
+        targets_(targets),
+        options_(options),
+        cache_(options.cache_file),
+        progress_("calibrate", 0) {
+    for (const auto& p : options.parameters) names_.push_back(p.name);
+    if (cache_.loaded() > 0)
+      spdlog::info("evaluation cache {}: {} replays from an earlier calibration",
+                   options.cache_file.string(), cache_.loaded());
+  }
+
+  std::vector<PointResult> Evaluate(const std::vector<std::vector<double>>& points_u, Role role) {
+    const std::size_t conditions = targets_.size();
+    struct Task {
+      std::size_t point, condition;
+    };
+    std::vector<Task> tasks;
+    for (std::size_t p = 0; p < points_u.size(); ++p)
+      for (std::size_t c = 0; c < conditions; ++c) tasks.push_back({p, c});
+    std::vector<std::vector<double>> values(points_u.size());
+    for (std::size_t p = 0; p < points_u.size(); ++p)
+      for (std::size_t i = 0; i < names_.size(); ++i)
+        values[p].push_back(ToPhysical(options_.parameters[i], points_u[p][i]));
+
+    struct TaskResult {
+      std::optional<Run> run;
+      std::string error;
+      double wall_s = 0;
+      bool cached = false;
+    };
+    std::vector<TaskResult> results(tasks.size());
+    std::atomic<std::size_t> next{0};
+    auto worker = [&]() {
+      for (std::size_t k = next++; k < tasks.size(); k = next++) {
+        const Task& task = tasks[k];
+        const MeasuredTarget& target = targets_[task.condition];
+        const std::string key = EvaluationCache::Key(model_.identity(), target.condition,
+                                                     values[task.point], target.stop);
+        if (auto hit = cache_.find(key)) {
+          results[k] = {std::move(hit->run), "", hit->wall_s, true};
+          continue;
+        }
+        const auto begin = std::chrono::steady_clock::now();
+        try {
+          Run run = model_.Simulate(target.condition, names_, values[task.point], target.stop);
+          const double wall =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+          run.name = target.run;
+          cache_.store(key, names_, values[task.point], {run, wall});
+          results[k] = {std::move(run), "", wall, false};
+        } catch (const std::exception& e) {
+          results[k].error = e.what();
+          results[k].wall_s =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+        }
+      }
+    };
+    const unsigned threads =
+        static_cast<unsigned>(std::min<std::size_t>(std::max(1u, options_.jobs), tasks.size()));
+    std::vector<std::thread> pool;
+    for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
+    worker();
+    for (auto& t : pool) t.join();
+
+    std::vector<PointResult> out(points_u.size());
+    for (std::size_t p = 0; p < points_u.size(); ++p) {
+      PointResult& r = out[p];
+      r.ok = true;
+      double wall = 0;
+      std::size_t cached = 0;
+      for (std::size_t c = 0; c < conditions; ++c) {
+        TaskResult& t = results[p * conditions + c];
+        wall += t.wall_s;
+        cached += t.cached ? 1 : 0;
+        if (!t.cached) {
+          ++replays_run_;
+          replay_wall_s_ += t.wall_s;
+        }
+        if (!t.run) {
+          r.ok = false;
+          r.error = fmt::format("replay of {} failed: {}", targets_[c].run, t.error);
+          continue;
+        }
+        try {
+          const auto res = WeightedResiduals(targets_[c], *t.run, options_.residuals);
+          r.residuals.insert(r.residuals.end(), res.begin(), res.end());
+        } catch (const std::exception& e) {
+          r.ok = false;
+          r.error = fmt::format("replay of {}: {}", targets_[c].run, e.what());
+        }
+        r.replays.push_back(std::move(*t.run));
+      }
+      double cost = 0;
+      for (double x : r.residuals) cost += 0.5 * x * x;
+      if (!r.ok) {
+        cost = std::numeric_limits<double>::quiet_NaN();
+        ++failed_;
+        spdlog::warn("evaluation at {}: {}", Describe(values[p]), r.error);
+      }
+      Record(values[p], cost, wall, cached, !r.ok, role);
+      if (r.ok) evaluated_.push_back({points_u[p], r.residuals});
+    }
+    return out;
+  }
+
+  std::string Describe(const std::vector<double>& values) const {
+    std::string s;
+    for (std::size_t i = 0; i < names_.size(); ++i)
+      s += fmt::format("{}{} = {:.4g}", i ? ", " : "", names_[i], values[i]);
+    return s;
+  }
+
+  Run History() const {
+    Run h;
+    h.name = "history";
+    h.kind = "calibration_history";
+    for (std::size_t i = 0; i < names_.size(); ++i)
+      h.add(names_[i], history_values_[i], "parameter value of the evaluation",
+            options_.parameters[i].unit);
+    h.add("cost", history_cost_,
+          "0.5 sum of squared weighted residuals over all runs (NaN: failed)", "1");
+    h.add("wall_s", history_wall_, "replay wall time summed over the runs (cached: original)", "s");
+    h.add("cached_replays", history_cached_, "replays of this point taken from the cache", "1");
+    h.add("failed", history_failed_, "1 if a replay failed or did not cover the window", "1");
+    h.add("role", history_role_, "0 start, 1 trial step, 2 derivative stencil, 3 final", "1");
+    return h;
+  }
+
+  // Every successful point so far, in Ceres's coordinates: what the response surface is fitted to.
+  struct Evaluated {
+    std::vector<double> u;
+    std::vector<double> residuals;
+  };
+  const std::vector<Evaluated>& evaluated() const { return evaluated_; }
+
+  void set_iteration(int it) { iteration_ = it; }
+  std::size_t evaluations() const { return history_cost_.size(); }
+  std::size_t replays_run() const { return replays_run_; }
+  std::size_t failed() const { return failed_; }
+  double mean_replay_wall_s() const {
+    return replays_run_ ? replay_wall_s_ / static_cast<double>(replays_run_) : 0.0;
+  }
+  std::size_t cache_loaded() const { return cache_.loaded(); }
+
+ private:
+  void Record(const std::vector<double>& values, double cost, double wall, std::size_t cached,
+              bool failed, Role role) {
+    if (history_values_.empty()) history_values_.resize(names_.size());
+    for (std::size_t i = 0; i < names_.size(); ++i) history_values_[i].push_back(values[i]);
+    history_cost_.push_back(cost);
+    history_wall_.push_back(wall);
+    history_cached_.push_back(static_cast<double>(cached));
+    history_failed_.push_back(failed ? 1.0 : 0.0);
+    history_role_.push_back(static_cast<double>(static_cast<int>(role)));
+    // Estimated rest: the iterations left, each a stencil of 2n points and a trial, `jobs` at once.
+    const double per_replay = mean_replay_wall_s();
+    const double n = static_cast<double>(names_.size());
+    const double left_iterations = std::max(0, options_.max_iterations - iteration_);
+    const double rest = left_iterations * (2 * n + 1) * static_cast<double>(targets_.size()) *
+                        per_replay / std::max(1u, options_.jobs);
+    progress_.update(
+        static_cast<double>(evaluations()),
+        fmt::format("eval {} (it {}), cost {:.4g}, {}, {:.2f} s/replay, rest <= {:.0f} s",
+                    evaluations(), iteration_, cost, Describe(values), per_replay, rest));
+  }
+
+  const ReplayModel& model_;
+  std::vector<MeasuredTarget>& targets_;
+  const CalibrationOptions& options_;
+  EvaluationCache cache_;
+  Progress progress_;
+  std::vector<std::string> names_;
+  std::vector<Evaluated> evaluated_;
+  std::vector<std::vector<double>> history_values_;
+  std::vector<double> history_cost_, history_wall_, history_cached_, history_failed_, history_role_;
+  std::size_t replays_run_ = 0, failed_ = 0;
+  double replay_wall_s_ = 0;
+  int iteration_ = 0;
+};
+
+// Computes residuals and (on request) the stencil Jacobian at the point Ceres is about to evaluate;
+// the thin per-observation cost functions copy from it.
+class ReplayCallback : public ceres::EvaluationCallback {
+ public:
+  ReplayCallback(Evaluator& evaluator, const CalibrationOptions& options, double* u,
+                 std::vector<double> noise, std::vector<double> steps)
+      : evaluator_(evaluator),
+        options_(options),
+        u_(u),
+        n_(options.parameters.size()),
+        noise_(std::move(noise)),
+        steps_(std::move(steps)) {}
+
+  void PrepareForEvaluation(bool evaluate_jacobians, bool /*new_evaluation_point*/) override {
+    Prepare(evaluate_jacobians, Role::kTrial);
+  }
+
+  void Prepare(bool with_jacobian, Role role) {
+    const std::vector<double> u(u_, u_ + n_);
+    if (u != centre_u_) {
+      centre_u_ = u;
+      jacobian_ready_ = false;
+      auto result = evaluator_.Evaluate({u}, role);
+      centre_ = std::move(result.front());
+    }
+    if (with_jacobian && centre_.ok && !jacobian_ready_) ComputeJacobian();
+  }
+
+  bool ok() const { return centre_.ok; }
+  const PointResult& centre() const { return centre_; }
+  double residual(std::size_t i) const { return centre_.residuals[i]; }
+  double jacobian(std::size_t i, std::size_t j) const {
+    return jacobian_(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+  }
+  const Eigen::MatrixXd& jacobian_matrix() const { return jacobian_; }
+  const std::vector<double>& steps() const { return steps_; }
+  std::vector<double> signal_to_noise() const { return snr_; }
+
+ private:
+  // Central differences on the star stencil, all 2n points at once; a direction whose difference
+  // does not stand `min_signal_to_noise` above the replay noise is redone with double the step.
+  void ComputeJacobian() {
+    const std::size_t m = centre_.residuals.size();
+    jacobian_ = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(m), static_cast<Eigen::Index>(n_));
+    snr_.assign(n_, 0.0);
+    double noise_norm = 0;
+    for (double s : noise_) noise_norm += s * s;
+    noise_norm = std::sqrt(2 * noise_norm);  // of r(+) - r(-)
+    std::vector<std::size_t> pending(n_);
+    for (std::size_t i = 0; i < n_; ++i) pending[i] = i;
+    for (int round = 0; !pending.empty() && round < 6; ++round) {
+      std::vector<std::vector<double>> points;
+      std::vector<std::pair<double, double>> span;  // (u-, u+) per pending direction
+      for (std::size_t i : pending) {
+        const auto& p = options_.parameters[i];
+        const double lo = ToInternal(p, p.lower), hi = ToInternal(p, p.upper);
+        const double up = std::min(centre_u_[i] + steps_[i], hi);
+        const double down = std::max(centre_u_[i] - steps_[i], lo);
+        span.emplace_back(down, up);
+        for (double v : {down, up}) {
+          auto q = centre_u_;
+          q[i] = v;
+          points.push_back(q);
+        }
+      }
+      const auto results = evaluator_.Evaluate(points, Role::kStencil);
+      std::vector<std::size_t> again;
+      for (std::size_t k = 0; k < pending.size(); ++k) {
+        const std::size_t i = pending[k];
+        const PointResult& minus = results[2 * k];
+        const PointResult& plus = results[2 * k + 1];
+        // A failed side falls back to the one-sided difference with the centre.
+        const PointResult* a = minus.ok ? &minus : &centre_;
+        const PointResult* b = plus.ok ? &plus : &centre_;
+        const double ua = minus.ok ? span[k].first : centre_u_[i];
+        const double ub = plus.ok ? span[k].second : centre_u_[i];
+        if (a == b || !(ub > ua)) {
+          spdlog::warn("derivative in {}: both stencil points failed; treated as flat",
+                       options_.parameters[i].name);
+          continue;
+        }
+        double signal = 0;
+        for (std::size_t j = 0; j < m; ++j) {
+          const double d = b->residuals[j] - a->residuals[j];
+          jacobian_(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(i)) = d / (ub - ua);
+          signal += d * d;
+        }
+        snr_[i] = noise_norm > 0 ? std::sqrt(signal) / noise_norm : INFINITY;
+        const double max_step = options_.parameters[i].max_step;
+        if (snr_[i] < options_.min_signal_to_noise && steps_[i] < max_step) {
+          steps_[i] = std::min(2 * steps_[i], max_step);
+          spdlog::info("derivative in {}: signal {:.2g}x the noise; step raised to {:.3g}",
+                       options_.parameters[i].name, snr_[i], steps_[i]);
+          again.push_back(i);
+        }
+      }
+      pending = again;
+    }
+    jacobian_ready_ = true;
+  }
+
+  Evaluator& evaluator_;
+  const CalibrationOptions& options_;
+  double* u_;
+  std::size_t n_;
+  std::vector<double> noise_;  // replay noise per residual, weighted units
+  std::vector<double> steps_;
+  std::vector<double> centre_u_;
+  PointResult centre_;
+  Eigen::MatrixXd jacobian_;
+  bool jacobian_ready_ = false;
+  std::vector<double> snr_;
+};
+
+// One observation: residual i of the callback's current point.
+class ThinResidual : public ceres::CostFunction {
+ public:
+  ThinResidual(const ReplayCallback& callback, std::size_t index, int parameters)
+      : callback_(callback), index_(index) {
+    set_num_residuals(1);
+    mutable_parameter_block_sizes()->push_back(parameters);
+  }
+  bool Evaluate(double const* const* /*parameters*/, double* residuals,
+                double** jacobians) const override {
+    if (!callback_.ok()) return false;  // the replay failed: Ceres rejects the step
+    residuals[0] = callback_.residual(index_);
+    if (jacobians && jacobians[0])
+      for (int j = 0; j < parameter_block_sizes()[0]; ++j)
+        jacobians[0][j] = callback_.jacobian(index_, static_cast<std::size_t>(j));
+    return true;
+  }
+
+ private:
+  const ReplayCallback& callback_;
+  std::size_t index_;
+};
+
+// Counts iterations for the progress display, and ends the search once a successful step gains
+// less than the replay noise can fake: twice the standard deviation of the cost difference between
+// two replays at the current point, sqrt(2 sum_j noise_j^2 r_j^2). Beyond that Ceres would be
+// chasing noise; the response-surface polish takes over.
+class IterationCounter : public ceres::IterationCallback {
+ public:
+  IterationCounter(Evaluator& e, const ReplayCallback& callback, const std::vector<double>& noise)
+      : evaluator_(e), callback_(callback), noise_(noise) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    evaluator_.set_iteration(s.iteration + 1);
+    if (s.iteration == 0 || !s.step_is_successful || !callback_.ok()) return ceres::SOLVER_CONTINUE;
+    double var = 0;
+    for (std::size_t j = 0; j < noise_.size(); ++j) {
+      const double r = callback_.residual(j);
+      var += 2 * noise_[j] * noise_[j] * r * r;
+    }
+    if (s.cost_change < 2 * std::sqrt(var)) {
+      spdlog::info("iteration {}: cost gain {:.3g} is within the replay noise ({:.3g}); stopping",
+                   s.iteration, s.cost_change, 2 * std::sqrt(var));
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  Evaluator& evaluator_;
+  const ReplayCallback& callback_;
+  const std::vector<double>& noise_;
+};
+
+// A local linear model of every residual, r(u) = a + G (u - u0), fitted by least squares to the
+// successful replays within one stencil step of u0.
+struct ResponseSurface {
+  Eigen::VectorXd a;            // residuals at u0
+  Eigen::MatrixXd G;            // m x n, per unit of u
+  Eigen::MatrixXd information;  // G^T G less the part the replay noise in G contributes
+  Eigen::MatrixXd meat;         // G^T V G, V the variance of a
+  std::size_t points = 0;
+
+  // The Gauss-Newton step to the surface's minimum, within a stencil step and the bounds; no
+  // move along directions without information.
+  Eigen::VectorXd Step(const std::vector<ParameterSpec>& specs, const std::vector<double>& u,
+                       const std::vector<double>& steps) const {
+    const auto n = static_cast<Eigen::Index>(u.size());
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(G.transpose() * G);
+    const double top = std::max(eig.eigenvalues().maxCoeff(), 0.0);
+    Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(n, n);
+    for (Eigen::Index k = 0; k < n; ++k)
+      if (eig.eigenvalues()(k) > 1e-9 * top && eig.eigenvalues()(k) > 0)
+        pinv += eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() /
+                eig.eigenvalues()(k);
+    Eigen::VectorXd delta = -pinv * G.transpose() * a;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto& p = specs[static_cast<std::size_t>(i)];
+      const double s = steps[static_cast<std::size_t>(i)];
+      const double ui = u[static_cast<std::size_t>(i)];
+      delta(i) = std::clamp(delta(i), -s, s);
+      delta(i) = std::clamp(ui + delta(i), ToInternal(p, p.lower), ToInternal(p, p.upper)) - ui;
+    }
+    return delta;
+  }
+  void Shift(const Eigen::VectorXd& delta) { a += G * delta; }
+};
+
+ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& evaluated,
+                                   const std::vector<double>& u0, const std::vector<double>& steps,
+                                   const std::vector<double>& noise,
+                                   const ReplayCallback& fallback) {
+  const auto n = static_cast<Eigen::Index>(u0.size());
+  const auto m = static_cast<Eigen::Index>(noise.size());
+  std::vector<const Evaluator::Evaluated*> near;
+  for (const auto& e : evaluated) {
+    bool inside = static_cast<Eigen::Index>(e.residuals.size()) == m;
+    for (std::size_t i = 0; i < u0.size() && inside; ++i)
+      inside = std::abs(e.u[i] - u0[i]) <= 1.001 * steps[i];
+    if (inside) near.push_back(&e);
+  }
+  // Design in units of the steps, so that X^T X is well scaled.
+  Eigen::MatrixXd X(static_cast<Eigen::Index>(near.size()), n + 1);
+  Eigen::MatrixXd R(static_cast<Eigen::Index>(near.size()), m);
+  for (std::size_t k = 0; k < near.size(); ++k) {
+    const auto kk = static_cast<Eigen::Index>(k);
+    X(kk, 0) = 1;
+    for (Eigen::Index i = 0; i < n; ++i)
+      X(kk, i + 1) = (near[k]->u[static_cast<std::size_t>(i)] - u0[static_cast<std::size_t>(i)]) /
+                     steps[static_cast<std::size_t>(i)];
+    for (Eigen::Index j = 0; j < m; ++j) R(kk, j) = near[k]->residuals[static_cast<std::size_t>(j)];
+  }
+  ResponseSurface s;
+  s.points = near.size();
+  Eigen::VectorXd inv_steps(n);
+  for (Eigen::Index i = 0; i < n; ++i) inv_steps(i) = 1 / steps[static_cast<std::size_t>(i)];
+  const Eigen::MatrixXd XtX = X.transpose() * X;
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(XtX);
+  Eigen::MatrixXd XtX_inv;
+  if (static_cast<Eigen::Index>(near.size()) > n && lu.rank() == n + 1) {
+    XtX_inv = lu.inverse();
+    const Eigen::MatrixXd B = XtX_inv * X.transpose() * R;  // (n+1) x m
+    s.a = B.row(0).transpose();
+    s.G = B.bottomRows(n).transpose() * inv_steps.asDiagonal();
+  } else {
+    // Not enough distinct replays (failed stencil points): the centre and its differences.
+    spdlog::warn("response surface: only {} usable replays near the solution; using the stencil",
+                 near.size());
+    s.a = Eigen::Map<const Eigen::VectorXd>(fallback.centre().residuals.data(), m);
+    s.G = fallback.jacobian_matrix();
+    XtX_inv = Eigen::MatrixXd::Zero(n + 1, n + 1);
+    XtX_inv(0, 0) = 1;
+    for (Eigen::Index i = 1; i <= n; ++i) XtX_inv(i, i) = 0.5;  // a central difference
+  }
+  // Each replay residual carries the replay noise noise_j (independent between replays); the
+  // measured part of the weighted error, sqrt(1 - noise_j^2), is common to all replays.
+  const Eigen::MatrixXd slope_cov =
+      inv_steps.asDiagonal() * XtX_inv.bottomRightCorner(n, n) * inv_steps.asDiagonal();
+  s.information = s.G.transpose() * s.G;
+  s.meat = Eigen::MatrixXd::Zero(n, n);
+  double noise_sq = 0;
+  for (Eigen::Index j = 0; j < m; ++j) {
+    const double v2 = noise[static_cast<std::size_t>(j)] * noise[static_cast<std::size_t>(j)];
+    noise_sq += v2;
+    const double var_a = (1 - v2) + v2 * XtX_inv(0, 0);
+    s.meat += var_a * s.G.row(j).transpose() * s.G.row(j);
+  }
+  // E[G^T G] = G0^T G0 + sum_j Cov(G_j): remove the noise's share, keeping the matrix >= 0.
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(s.information - noise_sq * slope_cov);
+  const Eigen::VectorXd clipped = eig.eigenvalues().cwiseMax(0.0);
+  s.information = eig.eigenvectors() * clipped.asDiagonal() * eig.eigenvectors().transpose();
+  return s;
+}
+
+}  // namespace
+
+CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measured,
+                            const CalibrationOptions& options) {
+  if (measured.empty()) throw InputError("no measured runs to calibrate against");
+  if (options.parameters.empty()) throw InputError("no parameter to fit");
+  for (const auto& p : options.parameters) {
+    CheckSpec(p);
+    if (!model.has_parameter(p.name))
+      throw InputError(fmt::format("the scene cannot vary '{}'", p.name));
+  }
+  std::vector<MeasuredTarget> targets;
+  for (const auto& run : measured) {
+    targets.push_back(MakeTarget(run, options.residuals));
+    if (!SameApparatus(targets.back().condition.experiment, model.experiment()))
+      throw InputError(
+          fmt::format("{}: its experiment ({}) is not the scene's apparatus ({}): silo, "
+                      "grains and piston must match",
+                      run.name, targets.back().condition.experiment.source_path,
+                      model.experiment().source_path));
+  }
+  const std::size_t n = options.parameters.size();
+  std::vector<double> u(n), steps(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    u[i] = ToInternal(options.parameters[i], options.parameters[i].start);
+    steps[i] = options.parameters[i].step;
+  }
+
+  Evaluator evaluator(model, targets, options);
+  // The start point: its replays fix the simulation's own noise per cell (the weights' second
+  // part).
+  {
+    const auto start = evaluator.Evaluate({u}, Role::kStart);
+    if (!start.front().replays.empty() && start.front().replays.size() != targets.size())
+      throw RunError(fmt::format("the replay at the start point failed: {}", start.front().error));
+    if (start.front().replays.empty())
+      throw RunError(fmt::format("the replay at the start point failed: {}", start.front().error));
+    for (std::size_t c = 0; c < targets.size(); ++c) {
+      try {
+        targets[c].sim_Q_err = MeansOverCells(start.front().replays[c], targets[c].h_bottom_mm,
+                                              targets[c].h_top_mm, targets[c].h_cell_mm.size())
+                                   .Q_err;
+      } catch (const RunError& e) {
+        throw RunError(fmt::format("the replay at the start point: {}", e.what()));
+      }
+    }
+  }
+  std::vector<double> noise;  // replay noise of each residual in weighted units (Q(h) part)
+  for (const auto& t : targets) {
+    for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_Q_of_h; ++c)
+      noise.push_back(t.sim_Q_err[c] / std::hypot(t.measured.Q_err[c], t.sim_Q_err[c]));
+    for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_h_of_t; ++c)
+      noise.push_back(0.0);
+  }
+  const std::size_t m = noise.size();
+
+  ReplayCallback callback(evaluator, options, u.data(), noise, steps);
+  callback.Prepare(false, Role::kStart);  // from the cache: the start was just run
+  if (!callback.ok()) throw RunError(fmt::format("the start point: {}", callback.centre().error));
+  double start_cost = 0;
+  for (std::size_t i = 0; i < m; ++i)
+    start_cost += 0.5 * callback.residual(i) * callback.residual(i);
+
+  ceres::Problem::Options problem_options;
+  problem_options.evaluation_callback = &callback;
+  ceres::Problem problem(problem_options);
+  for (std::size_t i = 0; i < m; ++i)
+    problem.AddResidualBlock(new ThinResidual(callback, i, static_cast<int>(n)),
+                             new ceres::HuberLoss(options.huber_sigmas), u.data());
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& p = options.parameters[i];
+    problem.SetParameterLowerBound(u.data(), static_cast<int>(i), ToInternal(p, p.lower));
+    problem.SetParameterUpperBound(u.data(), static_cast<int>(i), ToInternal(p, p.upper));
+  }
+  ceres::Solver::Options solver;
+  solver.linear_solver_type = ceres::DENSE_QR;
+  solver.max_num_iterations = options.max_iterations;
+  solver.function_tolerance = 1e-4;  // the cost is noisy: resolving it further chases noise
+  solver.parameter_tolerance = 1e-4;
+  solver.num_threads = 1;  // replays are the parallel part
+  solver.logging_type = ceres::SILENT;
+  IterationCounter counter(evaluator, callback, noise);
+  solver.callbacks.push_back(&counter);
+  solver.update_state_every_iteration = true;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver, &problem, &summary);
+  if (!summary.IsSolutionUsable())
+    throw RunError(fmt::format("Ceres found no usable solution: {}", summary.message));
+
+  // Response-surface polish. Ceres walked on single replays, and its last point can sit on a
+  // replay's noise; a local linear response surface fitted to every replay within one stencil step
+  // averages that noise out, and its Gauss-Newton minimum (least squares, no robust loss) is the
+  // answer. A few rounds, each re-centred where the previous one pointed, at most a step away.
+  ResponseSurface surface;
+  for (int round = 0; round < 4; ++round) {
+    callback.Prepare(true, Role::kFinal);
+    if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
+    surface = FitResponseSurface(evaluator.evaluated(), u, callback.steps(), noise, callback);
+    const Eigen::VectorXd delta = surface.Step(options.parameters, u, callback.steps());
+    bool converged = true;
+    for (std::size_t i = 0; i < n; ++i) {
+      converged =
+          converged && std::abs(delta(static_cast<Eigen::Index>(i))) < 0.2 * callback.steps()[i];
+      u[i] += delta(static_cast<Eigen::Index>(i));
+    }
+    surface.Shift(delta);
+    if (converged) break;
+  }
+  callback.Prepare(false, Role::kFinal);  // the answer itself, replayed for the per-run report
+  if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
+
+  // Uncertainty: the surface's minimum moves with the measured noise (common to every replay) and
+  // with the replay noise left after averaging; sandwich H^-1 (G^T V G) H^-1 with H the
+  // noise-corrected information G^T G.
+  // Identifiability in coordinates scaled by each parameter's resolution (1 = the uncertainty at
+  // which the parameter stops being useful): a direction whose 1 sigma exceeds 1 is flat.
+  Eigen::VectorXd resolution(static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i)
+    resolution(static_cast<Eigen::Index>(i)) = options.parameters[i].resolution;
+  const Eigen::MatrixXd Hz =
+      resolution.asDiagonal() * surface.information * resolution.asDiagonal();
+  const Eigen::MatrixXd Mz = resolution.asDiagonal() * surface.meat * resolution.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hz);
+  const Eigen::VectorXd lambda = eig.eigenvalues();  // ascending
+  const Eigen::MatrixXd V = eig.eigenvectors();
+  const double lambda_max = std::max(lambda.maxCoeff(), 0.0);
+  const auto N = static_cast<Eigen::Index>(n);
+  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N);
+  std::vector<bool> informative(n);
+  for (Eigen::Index k = 0; k < N; ++k) {
+    informative[static_cast<std::size_t>(k)] = lambda(k) > 1e-9 * lambda_max && lambda(k) > 0;
+    if (informative[static_cast<std::size_t>(k)])
+      Hz_pinv += V.col(k) * V.col(k).transpose() / lambda(k);
+  }
+  const Eigen::MatrixXd cov_z = Hz_pinv * Mz * Hz_pinv;
+
+  CalibrationResult result;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto ii = static_cast<Eigen::Index>(i);
+    const auto& spec = options.parameters[i];
+    FittedParameter fp;
+    fp.name = spec.name;
+    fp.unit = spec.unit;
+    fp.start = spec.start;
+    fp.lower = spec.lower;
+    fp.upper = spec.upper;
+    fp.value = ToPhysical(spec, u[i]);
+    // Along a direction without information the variance has no bound; a parameter that is only a
+    // small part of such a direction keeps its error conditional on the undetermined one.
+    bool unbounded = false;
+    for (Eigen::Index k = 0; k < N; ++k)
+      if (!informative[static_cast<std::size_t>(k)] && std::abs(V(ii, k)) > 0.3) unbounded = true;
+    const double sz = unbounded ? INFINITY : std::sqrt(std::max(cov_z(ii, ii), 0.0));
+    const double sigma_u = sz * resolution(ii);
+    fp.std_error = spec.scale == ParameterScale::kLog ? fp.value * sigma_u : sigma_u;
+    std::string why;
+    if (sz > 1)
+      why = std::isfinite(sz)
+                ? fmt::format(
+                      "poorly determined: 1 sigma is {:.3g}{} ({:.1f}x the resolution {:.3g}{})",
+                      sigma_u, spec.scale == ParameterScale::kLog ? " in ln" : "", sz,
+                      spec.resolution, spec.scale == ParameterScale::kLog ? " in ln" : "")
+                : "not determined: the data do not change with it";
+    for (Eigen::Index k = 0; k < N && n > 1; ++k) {
+      const bool flat = !informative[static_cast<std::size_t>(k)] || 1 / std::sqrt(lambda(k)) > 1;
+      if (!flat || std::abs(V(ii, k)) < 0.3) continue;
+      std::string direction;
+      for (std::size_t j = 0; j < n; ++j)
+        if (std::abs(V(static_cast<Eigen::Index>(j), k)) > 0.05)
+          direction += fmt::format("{}{:+.2f} {}{}", direction.empty() ? "" : " ",
+                                   V(static_cast<Eigen::Index>(j), k),
+                                   options.parameters[j].scale == ParameterScale::kLog ? "ln " : "",
+                                   options.parameters[j].name);
+      why += fmt::format("{}flat direction ({}, in resolution units): 1 sigma = {}",
+                         why.empty() ? "" : "; ", direction,
+                         informative[static_cast<std::size_t>(k)]
+                             ? fmt::format("{:.2f}", 1 / std::sqrt(lambda(k)))
+                             : std::string("unbounded"));
+    }
+    fp.identifiable = why.empty();
+    fp.note = why;
+    result.parameters.push_back(fp);
+  }
+  result.correlation.assign(n * n, 0.0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto ii = static_cast<Eigen::Index>(i), jj = static_cast<Eigen::Index>(j);
+      const double d = std::sqrt(cov_z(ii, ii) * cov_z(jj, jj));
+      const bool defined = std::isfinite(result.parameters[i].std_error) &&
+                           std::isfinite(result.parameters[j].std_error) && d > 0;
+      // Undefined (NaN) where either parameter is not determined at all.
+      result.correlation[i * n + j] =
+          i == j ? 1.0 : (defined ? cov_z(ii, jj) / d : std::numeric_limits<double>::quiet_NaN());
+    }
+
+  // Fit quality per measured run.
+  std::size_t offset = 0;
+  double final_cost = 0;
+  for (std::size_t c = 0; c < targets.size(); ++c) {
+    const auto& t = targets[c];
+    const std::size_t count = t.residual_count(options.residuals);
+    RunResidual rr;
+    rr.run = t.run;
+    rr.n_points = static_cast<double>(count);
+    double ss = 0;
+    for (std::size_t i = offset; i < offset + count; ++i)
+      ss += callback.residual(i) * callback.residual(i);
+    final_cost += 0.5 * ss;
+    rr.rms = std::sqrt(ss / static_cast<double>(count));
+    const CellMeans sim =
+        MeansOverCells(callback.centre().replays[c], t.h_bottom_mm, t.h_top_mm, t.h_cell_mm.size());
+    for (std::size_t k = 0; k < sim.Q.size(); ++k)
+      rr.max_rel = std::max(rr.max_rel, std::abs(sim.Q[k] - t.measured.Q[k]) / t.measured.Q[k]);
+    result.residuals.push_back(rr);
+    offset += count;
+    std::string file = "measured_" + t.run + "_experiment.toml";
+    std::replace_if(
+        file.begin(), file.end(), [](char ch) { return ch == '/' || ch == ':'; }, '_');
+    result.files[file] = t.condition.experiment.source_text;
+  }
+
+  std::vector<std::string> names;
+  std::vector<double> values;
+  for (const auto& p : result.parameters) {
+    names.push_back(p.name);
+    values.push_back(p.value);
+  }
+  result.files["calibrated_scene.toml"] = model.SceneWith(names, values);
+  result.history = evaluator.History();
+  result.numbers["final_cost"] = final_cost;
+  result.numbers["start_cost"] = start_cost;
+  result.numbers["evaluations"] = static_cast<double>(evaluator.evaluations());
+  result.numbers["replays_run"] = static_cast<double>(evaluator.replays_run());
+  result.numbers["replays_from_cache_file"] = static_cast<double>(evaluator.cache_loaded());
+  result.numbers["failed_evaluations"] = static_cast<double>(evaluator.failed());
+  result.numbers["mean_replay_wall_s"] = evaluator.mean_replay_wall_s();
+  result.numbers["ceres_iterations"] = static_cast<double>(summary.iterations.size());
+  result.numbers["residuals"] = static_cast<double>(m);
+  const auto snr = callback.signal_to_noise();
+  for (std::size_t i = 0; i < n; ++i) {
+    result.numbers["derivative_step_" + names[i]] = callback.steps()[i];
+    result.numbers["derivative_signal_to_noise_" + names[i]] = snr[i];
+  }
+  result.numbers["smallest_eigenvalue_scaled"] = lambda(0);
+  result.numbers["largest_eigenvalue_scaled"] = lambda_max;
+  result.numbers["surface_points"] = static_cast<double>(surface.points);
+  result.info["ceres_message"] = summary.message;
+  result.info["ceres_termination"] = ceres::TerminationTypeToString(summary.termination_type);
+  result.info["derivatives"] = fmt::format(
+      "central differences on a star stencil in each parameter's scale, steps doubled until the "
+      "difference is {:g}x the replay noise; Huber loss at {:g} sigma; Levenberg-Marquardt",
+      options.min_signal_to_noise, options.huber_sigmas);
+  result.info["model"] = model.identity().substr(0, 200);
+  return result;
+}
+
+std::string Summarize(const CalibrationResult& r) {
+  std::string out;
+  for (const auto& p : r.parameters) {
+    out += fmt::format(
+        "  {:<18} = {:<11.5g} +- {:<10.3g} {:<3} (start {:g}, bounds {:g} .. {:g})\n", p.name,
+        p.value, p.std_error, p.unit == "1" ? "" : p.unit, p.start, p.lower, p.upper);
+    if (!p.identifiable) out += fmt::format("  {:<18}   NOT IDENTIFIABLE: {}\n", "", p.note);
+  }
+  const std::size_t n = r.parameters.size();
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = i + 1; j < n; ++j)
+      out += fmt::format("  corr({}, {}) = {:+.3f}\n", r.parameters[i].name, r.parameters[j].name,
+                         r.correlation[i * n + j]);
+  for (const auto& res : r.residuals)
+    out +=
+        fmt::format("  run {}: rms weighted residual {:.3g} over {:g} points, max |dQ|/Q {:.3g}\n",
+                    res.run, res.rms, res.n_points, res.max_rel);
+  auto num = [&](const char* key) {
+    const auto it = r.numbers.find(key);
+    return it == r.numbers.end() ? 0.0 : it->second;
+  };
+  out += fmt::format(
+      "  cost {:.4g} (start {:.4g}); {:g} evaluations, {:g} replays run ({:.3g} s each on "
+      "average), {:g} failed, {:g} Ceres iterations, response surface over {:g} replays\n",
+      num("final_cost"), num("start_cost"), num("evaluations"), num("replays_run"),
+      num("mean_replay_wall_s"), num("failed_evaluations"), num("ceres_iterations"),
+      num("surface_points"));
+  return out;
+}
+
+}  // namespace silotwin::calib

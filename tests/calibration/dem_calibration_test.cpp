@@ -1,0 +1,207 @@
+// The DEM calibration machinery against a cheap deterministic-plus-noise replay (toy_replay.hpp):
+// recovery of a known friction with an honest uncertainty, identifiability reporting, the cache,
+// early stopping, failing replays and bad inputs. The physics of the real twin is tested with it.
+#include "silotwin/calibration/dem_calibration.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <numeric>
+
+#include <gtest/gtest.h>
+
+#include "silotwin/core/calibration_file.hpp"
+#include "silotwin/core/error.hpp"
+#include "synthetic_runs.hpp"
+#include "toy_replay.hpp"
+
+namespace silotwin::calib {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ExperimentToml;
+using testing::MeasuredToyRun;
+using testing::ToyReplay;
+
+constexpr double kTrueFriction = 0.5, kTrueYoung = 70e6;
+
+std::vector<silotwin::Run> ForcedRuns(unsigned salt = 1) {
+  return {MeasuredToyRun("ow100g", ExperimentToml(15, 40, 100), kTrueFriction, kTrueYoung, salt),
+          MeasuredToyRun("ow300g", ExperimentToml(15, 40, 300), kTrueFriction, kTrueYoung, salt)};
+}
+
+// The scene starts far away: friction 0.3, stiffness 3x too high.
+ToyReplay StartModel() { return ToyReplay(ExperimentToml(15), 0.3, 3 * kTrueYoung); }
+
+CalibrationOptions Options(const ReplayModel& model) {
+  CalibrationOptions o;
+  o.parameters = ParseParameters("friction,young", "", model);
+  return o;
+}
+
+const FittedParameter& Param(const CalibrationResult& r, const std::string& name) {
+  for (const auto& p : r.parameters)
+    if (p.name == name) return p;
+  throw std::runtime_error("no parameter " + name);
+}
+
+class TempDir : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("silotwin_calib_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST(CurveResiduals, AreUnitScatterBetweenTwoRealisationsOfTheSameTruth) {
+  // Measured and replayed at the same parameters, independent noise: the weighted residuals must
+  // scatter with sd 1 if the cell errors (with the autocorrelation correction) are honest.
+  std::vector<double> r;
+  for (unsigned salt = 1; salt <= 10; ++salt) {
+    const silotwin::Run measured =
+        MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, salt);
+    const silotwin::Run replay =
+        MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, salt + 100);
+    MeasuredTarget target = MakeTarget(measured, {});
+    target.sim_Q_err =
+        MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, target.h_cell_mm.size()).Q_err;
+    const auto res = WeightedResiduals(target, replay, {});
+    r.insert(r.end(), res.begin(), res.end());
+  }
+  ASSERT_EQ(r.size(), 200u);
+  const double mean = std::accumulate(r.begin(), r.end(), 0.0) / 200.0;
+  double ss = 0;
+  for (double x : r) ss += (x - mean) * (x - mean);
+  const double sd = std::sqrt(ss / 199.0);
+  // 200 values: the sd of a unit sd estimate is 0.05; the errors themselves are estimated from
+  // ~20 samples per cell. Bounds at about 4 sigma.
+  EXPECT_NEAR(mean, 0.0, 0.3);
+  EXPECT_GT(sd, 0.8);
+  EXPECT_LT(sd, 1.25);
+}
+
+TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
+  const ToyReplay model = StartModel();
+  CalibrationOptions options = Options(model);
+  options.cache_file = dir_ / "cache.jsonl";
+  const auto runs = ForcedRuns();
+  const CalibrationResult r = Calibrate(model, runs, options);
+  std::cout << Summarize(r);
+  const auto& mu = Param(r, "friction");
+  EXPECT_TRUE(mu.identifiable) << mu.note;
+  // Within 2 reported sigma (a 5 % chance to fail for honest errors at a fixed noise realisation;
+  // the realisation is fixed, so the outcome is deterministic) and the error is small.
+  EXPECT_NEAR(mu.value, kTrueFriction, 2 * mu.std_error);
+  EXPECT_LE(mu.std_error, 0.05);
+  EXPECT_GT(mu.std_error, 1e-4);  // not a precise-looking number from noise-free arithmetic
+  const auto& young = Param(r, "young_modulus_Pa");
+  if (young.identifiable) {
+    EXPECT_NEAR(std::log(young.value), std::log(kTrueYoung), 2 * young.std_error / young.value);
+  } else {
+    EXPECT_FALSE(young.note.empty());
+    EXPECT_GT(young.std_error / young.value, std::log(2.0));  // beyond its resolution
+  }
+  // The fit is as good as the noise: rms weighted residual about 1 per run.
+  for (const auto& res : r.residuals) {
+    EXPECT_LT(res.rms, 2.0) << res.run;
+    EXPECT_EQ(res.n_points, 20.0);
+  }
+  EXPECT_LT(r.numbers.at("final_cost"), 0.1 * r.numbers.at("start_cost"));
+  EXPECT_GE(r.numbers.at("derivative_signal_to_noise_friction"), 3.0);
+  const std::string& scene = r.files.at("calibrated_scene.toml");
+  const auto at = scene.find("friction = ");
+  ASSERT_NE(at, std::string::npos) << scene;
+  EXPECT_NEAR(std::stod(scene.substr(at + 11)), mu.value, 1e-5 * mu.value) << scene;
+  // The history has every evaluation, and the result survives the CALIB.h5 round trip.
+  EXPECT_EQ(static_cast<double>(r.history.rows()), r.numbers.at("evaluations"));
+  WriteCalibration(dir_ / "CALIB.h5", r);
+  const CalibrationResult back = ReadCalibration(dir_ / "CALIB.h5");
+  EXPECT_EQ(Param(back, "friction").value, mu.value);
+  EXPECT_EQ(Param(back, "young_modulus_Pa").identifiable, young.identifiable);
+  EXPECT_EQ(back.history.rows(), r.history.rows());
+
+  // Replays stop once the window is covered: none emptied the column.
+  EXPECT_GT(model.lowest_h_mm(), 1.0);
+
+  // A restarted calibration takes every replay from the cache file and lands on the same point.
+  const ToyReplay again = StartModel();
+  const CalibrationResult r2 = Calibrate(again, runs, options);
+  EXPECT_EQ(again.calls(), 0);
+  EXPECT_EQ(Param(r2, "friction").value, mu.value);
+  EXPECT_GT(r2.numbers.at("replays_from_cache_file"), 0.0);
+}
+
+TEST(DemCalibration, UnforcedRunsLeaveFrictionUnidentified) {
+  const ToyReplay model = StartModel();
+  const std::vector<silotwin::Run> runs = {
+      MeasuredToyRun("unforced", ExperimentToml(15), kTrueFriction, kTrueYoung, 1)};
+  const CalibrationResult r = Calibrate(model, runs, Options(model));
+  EXPECT_FALSE(Param(r, "friction").identifiable);
+  EXPECT_FALSE(Param(r, "young_modulus_Pa").identifiable);
+  EXPECT_FALSE(Param(r, "friction").note.empty());
+}
+
+TEST(DemCalibration, NoisyReplaysGetLargerDerivativeSteps) {
+  ToyReplay model = StartModel();
+  model.rel_noise = 0.3;  // a 30 % noisy replay: a 0.05 step in friction measures noise
+  CalibrationOptions options = Options(model);
+  options.parameters.resize(1);  // friction only
+  options.max_iterations = 3;
+  const auto runs = ForcedRuns();
+  const CalibrationResult r = Calibrate(model, runs, options);
+  EXPECT_GT(r.numbers.at("derivative_step_friction"), 0.05);
+}
+
+TEST(DemCalibration, FailingReplaysAreRecordedAndSurvived) {
+  ToyReplay model = StartModel();
+  model.fails = [](double, int call) { return call % 5 == 0; };  // every fifth replay fails
+  const auto runs = ForcedRuns();
+  const CalibrationResult r = Calibrate(model, runs, Options(model));
+  EXPECT_GT(r.numbers.at("failed_evaluations"), 0.0);
+  const auto& failed = r.history.at("failed").values;
+  EXPECT_GT(std::accumulate(failed.begin(), failed.end(), 0.0), 0.0);
+  EXPECT_LT(std::abs(Param(r, "friction").value - kTrueFriction), 0.1);
+}
+
+TEST(DemCalibration, AReplayFailingAtTheStartIsARunError) {
+  ToyReplay model = StartModel();
+  model.fails = [](double, int) { return true; };
+  const auto runs = ForcedRuns();
+  EXPECT_THROW(Calibrate(model, runs, Options(model)), RunError);
+}
+
+TEST(DemCalibration, RefusesBadInputs) {
+  const ToyReplay model = StartModel();
+  const auto runs = ForcedRuns();
+  // A measured run from another silo (30 mm) than the scene's (40 mm).
+  const std::vector<silotwin::Run> other = {
+      MeasuredToyRun("other", ExperimentToml(15, 30, 100), 0.5, 70e6, 1)};
+  EXPECT_THROW(Calibrate(model, other, Options(model)), InputError);
+  EXPECT_THROW(Calibrate(model, std::span<const silotwin::Run>{}, Options(model)), InputError);
+  // Bounds that exclude the start (0.3), malformed bounds, unknown parameters.
+  EXPECT_THROW(ParseParameters("friction", "friction=0.4:0.9", model), InputError);
+  EXPECT_THROW(ParseParameters("friction", "friction=0.9:0.4", model), InputError);
+  EXPECT_THROW(ParseParameters("friction", "friction=0.1", model), InputError);
+  EXPECT_THROW(ParseParameters("friction,cohesion", "", model), InputError);
+  EXPECT_THROW(ParseParameters("friction,friction", "", model), InputError);
+  EXPECT_THROW(ParseParameters("young", "young=0:1e9", model), InputError);
+  CalibrationOptions options = Options(model);
+  options.parameters[0].lower = 0.35;
+  EXPECT_THROW(Calibrate(model, runs, options), InputError);
+  // A user window outside the run, and a run that is all transient.
+  options = Options(model);
+  options.residuals.window.t_begin_s = 100;
+  EXPECT_THROW(Calibrate(model, runs, options), InputError);
+  ToyReplay short_truth(ExperimentToml(15, 40, 100), 0.5, 70e6, 1);
+  short_truth.fill_mm = 8;  // 0.3 s of start-up, then the collapse: nothing steady
+  const ReplayCondition c{"short", ParseExperiment(ExperimentToml(15, 40, 100), "short")};
+  const std::vector<silotwin::Run> transient = {short_truth.Simulate(c, {}, {}, {0, 0})};
+  EXPECT_THROW(Calibrate(model, transient, Options(model)), InputError);
+}
+
+}  // namespace
+}  // namespace silotwin::calib
