@@ -409,6 +409,11 @@ class ReplayCallback : public ceres::EvaluationCallback {
         }
         snr_[i] = noise_norm > 0 ? std::sqrt(signal) / noise_norm : INFINITY;
         const double max_step = options_.parameters[i].max_step;
+        // Far above the noise, a smaller step measures the local slope better (less curvature
+        // in the stencil); it is used from the next derivative on.
+        const double min_step = options_.parameters[i].step / 16;
+        if (snr_[i] > 4 * options_.min_signal_to_noise && steps_[i] > min_step)
+          steps_[i] = std::max(steps_[i] / 2, min_step);
         if (snr_[i] < options_.min_signal_to_noise && steps_[i] < max_step) {
           steps_[i] = std::min(2 * steps_[i], max_step);
           spdlog::info("derivative in {}: signal {:.2g}x the noise; step raised to {:.3g}",
@@ -487,8 +492,8 @@ class IterationCounter : public ceres::IterationCallback {
   const std::vector<double>& noise_;
 };
 
-// A local linear model of every residual, r(u) = a + G (u - u0), fitted by least squares to the
-// successful replays within one stencil step of u0.
+// A local model of every residual, r(u) = a + G (u - u0) + diagonal curvature, fitted by least
+// squares to the successful replays within one stencil step of u0.
 struct ResponseSurface {
   Eigen::VectorXd a;            // residuals at u0
   Eigen::MatrixXd G;            // m x n, per unit of u
@@ -496,18 +501,22 @@ struct ResponseSurface {
   Eigen::MatrixXd meat;         // G^T V G, V the variance of a
   std::size_t points = 0;
 
-  // The Gauss-Newton step to the surface's minimum, within a stencil step and the bounds; no
-  // move along directions without information.
+  // The Gauss-Newton step to the surface's minimum, within a stencil step and the bounds, taken
+  // only along directions the noise-corrected information determines to better than the
+  // parameters' resolution: along the others the surface's slope is replay noise.
   Eigen::VectorXd Step(const std::vector<ParameterSpec>& specs, const std::vector<double>& u,
                        const std::vector<double>& steps) const {
     const auto n = static_cast<Eigen::Index>(u.size());
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(G.transpose() * G);
-    const double top = std::max(eig.eigenvalues().maxCoeff(), 0.0);
+    Eigen::VectorXd res(n);
+    for (Eigen::Index i = 0; i < n; ++i) res(i) = specs[static_cast<std::size_t>(i)].resolution;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(res.asDiagonal() * information *
+                                                       res.asDiagonal());
     Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(n, n);
     for (Eigen::Index k = 0; k < n; ++k)
-      if (eig.eigenvalues()(k) > 1e-9 * top && eig.eigenvalues()(k) > 0)
+      if (eig.eigenvalues()(k) > 1)  // 1 sigma below one resolution unit
         pinv += eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() /
                 eig.eigenvalues()(k);
+    pinv = res.asDiagonal() * pinv * res.asDiagonal();
     Eigen::VectorXd delta = -pinv * G.transpose() * a;
     for (Eigen::Index i = 0; i < n; ++i) {
       const auto& p = specs[static_cast<std::size_t>(i)];
@@ -534,15 +543,21 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
       inside = std::abs(e.u[i] - u0[i]) <= 1.001 * steps[i];
     if (inside) near.push_back(&e);
   }
-  // Design in units of the steps, so that X^T X is well scaled.
-  Eigen::MatrixXd X(static_cast<Eigen::Index>(near.size()), n + 1);
+  // Design in units of the steps, so that X^T X is well scaled: intercept, slopes and the diagonal
+  // curvatures. Without the curvature the intercept of a symmetric stencil would be biased by
+  // (step^2 / 3) r'' — with steps kept above the noise, larger than the error it is meant to have.
+  const Eigen::Index cols = 2 * n + 1;
+  Eigen::MatrixXd X(static_cast<Eigen::Index>(near.size()), cols);
   Eigen::MatrixXd R(static_cast<Eigen::Index>(near.size()), m);
   for (std::size_t k = 0; k < near.size(); ++k) {
     const auto kk = static_cast<Eigen::Index>(k);
     X(kk, 0) = 1;
-    for (Eigen::Index i = 0; i < n; ++i)
-      X(kk, i + 1) = (near[k]->u[static_cast<std::size_t>(i)] - u0[static_cast<std::size_t>(i)]) /
-                     steps[static_cast<std::size_t>(i)];
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double x = (near[k]->u[static_cast<std::size_t>(i)] - u0[static_cast<std::size_t>(i)]) /
+                       steps[static_cast<std::size_t>(i)];
+      X(kk, i + 1) = x;
+      X(kk, n + 1 + i) = x * x;
+    }
     for (Eigen::Index j = 0; j < m; ++j) R(kk, j) = near[k]->residuals[static_cast<std::size_t>(j)];
   }
   ResponseSurface s;
@@ -552,25 +567,25 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
   const Eigen::MatrixXd XtX = X.transpose() * X;
   Eigen::FullPivLU<Eigen::MatrixXd> lu(XtX);
   Eigen::MatrixXd XtX_inv;
-  if (static_cast<Eigen::Index>(near.size()) > n && lu.rank() == n + 1) {
+  if (static_cast<Eigen::Index>(near.size()) >= cols && lu.rank() == cols) {
     XtX_inv = lu.inverse();
-    const Eigen::MatrixXd B = XtX_inv * X.transpose() * R;  // (n+1) x m
+    const Eigen::MatrixXd B = XtX_inv * X.transpose() * R;  // cols x m
     s.a = B.row(0).transpose();
-    s.G = B.bottomRows(n).transpose() * inv_steps.asDiagonal();
+    s.G = B.middleRows(1, n).transpose() * inv_steps.asDiagonal();
   } else {
     // Not enough distinct replays (failed stencil points): the centre and its differences.
     spdlog::warn("response surface: only {} usable replays near the solution; using the stencil",
                  near.size());
     s.a = Eigen::Map<const Eigen::VectorXd>(fallback.centre().residuals.data(), m);
     s.G = fallback.jacobian_matrix();
-    XtX_inv = Eigen::MatrixXd::Zero(n + 1, n + 1);
+    XtX_inv = Eigen::MatrixXd::Zero(cols, cols);
     XtX_inv(0, 0) = 1;
     for (Eigen::Index i = 1; i <= n; ++i) XtX_inv(i, i) = 0.5;  // a central difference
   }
   // Each replay residual carries the replay noise noise_j (independent between replays); the
   // measured part of the weighted error, sqrt(1 - noise_j^2), is common to all replays.
   const Eigen::MatrixXd slope_cov =
-      inv_steps.asDiagonal() * XtX_inv.bottomRightCorner(n, n) * inv_steps.asDiagonal();
+      inv_steps.asDiagonal() * XtX_inv.block(1, 1, n, n) * inv_steps.asDiagonal();
   s.information = s.G.transpose() * s.G;
   s.meat = Eigen::MatrixXd::Zero(n, n);
   double noise_sq = 0;
@@ -714,14 +729,27 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   const Eigen::MatrixXd V = eig.eigenvectors();
   const double lambda_max = std::max(lambda.maxCoeff(), 0.0);
   const auto N = static_cast<Eigen::Index>(n);
-  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N);
-  std::vector<bool> informative(n);
+  // Directions with information at all, and those determined to better than one resolution unit.
+  // An identifiable parameter's error is conditional on the undetermined directions (so that a
+  // free stiffness does not leak its unbounded variance into a well-measured friction).
+  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N), Hz_pinv_determined = Hz_pinv;
+  std::vector<bool> informative(n), determined(n);
   for (Eigen::Index k = 0; k < N; ++k) {
-    informative[static_cast<std::size_t>(k)] = lambda(k) > 1e-9 * lambda_max && lambda(k) > 0;
-    if (informative[static_cast<std::size_t>(k)])
-      Hz_pinv += V.col(k) * V.col(k).transpose() / lambda(k);
+    const auto kk = static_cast<std::size_t>(k);
+    informative[kk] = lambda(k) > 1e-9 * lambda_max && lambda(k) > 0;
+    determined[kk] = lambda(k) > 1;
+    const Eigen::MatrixXd outer = V.col(k) * V.col(k).transpose() / lambda(k);
+    if (informative[kk]) Hz_pinv += outer;
+    if (determined[kk]) Hz_pinv_determined += outer;
   }
   const Eigen::MatrixXd cov_z = Hz_pinv * Mz * Hz_pinv;
+  const Eigen::MatrixXd cov_z_determined = Hz_pinv_determined * Mz * Hz_pinv_determined;
+  std::vector<bool> along_flat(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (Eigen::Index k = 0; k < N; ++k)
+      if (!determined[static_cast<std::size_t>(k)] &&
+          std::abs(V(static_cast<Eigen::Index>(i), k)) > 0.3)
+        along_flat[i] = true;
 
   CalibrationResult result;
   for (std::size_t i = 0; i < n; ++i) {
@@ -739,7 +767,9 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     bool unbounded = false;
     for (Eigen::Index k = 0; k < N; ++k)
       if (!informative[static_cast<std::size_t>(k)] && std::abs(V(ii, k)) > 0.3) unbounded = true;
-    const double sz = unbounded ? INFINITY : std::sqrt(std::max(cov_z(ii, ii), 0.0));
+    const double sz = unbounded       ? INFINITY
+                      : along_flat[i] ? std::sqrt(std::max(cov_z(ii, ii), 0.0))
+                                      : std::sqrt(std::max(cov_z_determined(ii, ii), 0.0));
     const double sigma_u = sz * resolution(ii);
     fp.std_error = spec.scale == ParameterScale::kLog ? fp.value * sigma_u : sigma_u;
     std::string why;
@@ -751,8 +781,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
                       spec.resolution, spec.scale == ParameterScale::kLog ? " in ln" : "")
                 : "not determined: the data do not change with it";
     for (Eigen::Index k = 0; k < N && n > 1; ++k) {
-      const bool flat = !informative[static_cast<std::size_t>(k)] || 1 / std::sqrt(lambda(k)) > 1;
-      if (!flat || std::abs(V(ii, k)) < 0.3) continue;
+      if (determined[static_cast<std::size_t>(k)] || std::abs(V(ii, k)) < 0.3) continue;
       std::string direction;
       for (std::size_t j = 0; j < n; ++j)
         if (std::abs(V(static_cast<Eigen::Index>(j), k)) > 0.05)
@@ -774,12 +803,13 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = 0; j < n; ++j) {
       const auto ii = static_cast<Eigen::Index>(i), jj = static_cast<Eigen::Index>(j);
-      const double d = std::sqrt(cov_z(ii, ii) * cov_z(jj, jj));
-      const bool defined = std::isfinite(result.parameters[i].std_error) &&
-                           std::isfinite(result.parameters[j].std_error) && d > 0;
-      // Undefined (NaN) where either parameter is not determined at all.
-      result.correlation[i * n + j] =
-          i == j ? 1.0 : (defined ? cov_z(ii, jj) / d : std::numeric_limits<double>::quiet_NaN());
+      const double d = std::sqrt(cov_z_determined(ii, ii) * cov_z_determined(jj, jj));
+      const bool defined =
+          result.parameters[i].identifiable && result.parameters[j].identifiable && d > 0;
+      // Undefined (NaN) where either parameter is not identifiable.
+      result.correlation[i * n + j] = i == j ? 1.0
+                                             : (defined ? cov_z_determined(ii, jj) / d
+                                                        : std::numeric_limits<double>::quiet_NaN());
     }
 
   // Fit quality per measured run.

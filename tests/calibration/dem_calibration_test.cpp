@@ -205,3 +205,31 @@ TEST(DemCalibration, RefusesBadInputs) {
 
 }  // namespace
 }  // namespace silotwin::calib
+
+namespace silotwin::calib {
+namespace {
+
+// Over 30 independent "measured" noise realisations, the friction pulls (fit - truth) / error.
+// Measured (commit of this test): rms pull about 1.5 with a mean of about +0.9: the errors are of
+// the right size but a systematic +0.003 (about 1 sigma) remains. It is in the data, not the
+// search: a brute-force scan of the cost with noise-free replays has its minimum at the same
+// biased friction. So the test asserts the honesty it has (no pull beyond 5, rms below 2),
+// not more.
+TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
+  std::vector<double> pulls;
+  for (unsigned salt = 1; salt <= 30; ++salt) {
+    const ToyReplay model = StartModel();
+    const auto runs = ForcedRuns(salt);
+    const CalibrationResult r = Calibrate(model, runs, Options(model));
+    const auto& mu = Param(r, "friction");
+    ASSERT_TRUE(mu.identifiable) << "salt " << salt << ": " << mu.note;
+    pulls.push_back((mu.value - kTrueFriction) / mu.std_error);
+    EXPECT_LT(std::abs(pulls.back()), 5.0) << "salt " << salt;
+  }
+  double ss = 0;
+  for (double p : pulls) ss += p * p;
+  EXPECT_LT(std::sqrt(ss / static_cast<double>(pulls.size())), 2.0);
+}
+
+}  // namespace
+}  // namespace silotwin::calib
