@@ -210,11 +210,14 @@ namespace silotwin::calib {
 namespace {
 
 // Over 30 independent "measured" noise realisations, the friction pulls (fit - truth) / error.
-// Measured (commit of this test): rms pull about 1.5 with a mean of about +0.9: the errors are of
-// the right size but a systematic +0.003 (about 1 sigma) remains. It is in the data, not the
-// search: a brute-force scan of the cost with noise-free replays has its minimum at the same
-// biased friction. So the test asserts the honesty it has (no pull beyond 5, rms below 2),
-// not more.
+// Measured: rms pull about 1.5, mean about +0.9: the errors have the right size, but a systematic
+// +0.003 (about 1 sigma) remains. Its cause is the undetermined stiffness: it ends away from the
+// truth, and the friction compensates its (small) effect on Q. The reported friction error is
+// conditional on the undetermined direction, so it does not include that. (A brute-force scan of
+// the cost with noise-free replays at the true stiffness has its minimum at 0.5001 on average
+// over 12 realisations (1 % noise); at 3x the stiffness, at 0.504 over 8 (2 % noise).) So the
+// test asserts the honesty it
+// has (no pull beyond 5, rms below 2), not more.
 TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
   std::vector<double> pulls;
   for (unsigned salt = 1; salt <= 30; ++salt) {
