@@ -16,3 +16,12 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(src/dem_calibration.cpp PROPERTIES COMPILE_OPTIONS
                               "-Wno-maybe-uninitialized")
 endif()
+
+# The ReplayModel over the real silo twin, kept apart so that the calibration itself does not
+# depend on the DEM.
+if(TARGET silotwin_twin)
+  add_library(silotwin_calibration_twin src/twin_replay.cpp)
+  target_link_libraries(silotwin_calibration_twin
+    PUBLIC silotwin_calibration silotwin_twin silotwin_core silotwin_flags
+    PRIVATE fmt::fmt tomlplusplus::tomlplusplus)
+endif()

@@ -4,3 +4,7 @@ target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog
 target_sources(silotwin PRIVATE check.cpp)
 target_sources(silotwin PRIVATE fit.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_calibration nlohmann_json::nlohmann_json fmt::fmt)
+target_sources(silotwin PRIVATE simulate.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_twin)
+target_sources(silotwin PRIVATE calibrate.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_calibration_twin)

@@ -7,6 +7,8 @@
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/experiment.hpp"
+#include "silotwin/twin/scene.hpp"
+#include "silotwin/twin/simulate.hpp"
 
 namespace silotwin::cli {
 
@@ -46,11 +48,36 @@ void PrintExperiment(const Experiment& e) {
                                   : std::string("scale and base inferred from the image"));
 }
 
+// A scene file: its experiment, then what the simulation will do.
+void PrintScene(const twin::Scene& s) {
+  PrintExperiment(s.experiment);
+  fmt::print("{}: valid scene file ({})\n", s.source_path, s.name);
+  fmt::print(
+      "  material         Y = {:g} Pa (used {:g} Pa), nu = {:g}, e = {:g}, mu = {:g}, "
+      "mu_wall = {:g}, mu_roll = {:g}\n",
+      s.material.young_modulus_Pa, s.young_modulus_used_Pa(), s.material.poisson_ratio,
+      s.material.restitution, s.material.friction, s.material.wall_friction,
+      s.material.rolling_friction);
+  if (s.fill.packing)
+    fmt::print("  fill             imported packing {}\n", s.fill.packing->string());
+  else
+    fmt::print("  fill             {} parcels of {:g} mm ({}), {:.1f} mm of column, seed {}\n",
+               s.parcel_count(), 1e3 * s.parcel_diameter_m(),
+               twin::ToString(s.fill.size_distribution), s.fill_height_mm(), s.fill.seed);
+  fmt::print("  time step        {:.3g} s\n", twin::SceneTimeStep(s));
+  fmt::print("  piston           {}\n",
+             s.piston.present ? fmt::format("{:g} g + {:g} g overweight",
+                                            s.experiment.piston.mass_g, s.piston.overweight_g)
+                              : std::string("none (unforced)"));
+  fmt::print("  run              until {}, at most {:g} s, {} threads\n",
+             twin::ToString(s.run.until), s.run.duration_s, s.run.threads);
+}
+
 }  // namespace
 
 CommandRunner SetupCheck(CLI::App& cmd) {
   auto files = std::make_shared<std::vector<std::string>>();
-  cmd.add_option("files", *files, "experiment (.toml) files to validate")->required();
+  cmd.add_option("files", *files, "experiment or scene (.toml) files to validate")->required();
   cmd.footer(
       "Examples:\n"
       "  silotwin check data_samples/reference/experiment.toml\n"
@@ -60,7 +87,10 @@ CommandRunner SetupCheck(CLI::App& cmd) {
     int status = kExitOk;
     for (const auto& file : *files) {
       try {
-        PrintExperiment(LoadExperiment(file));
+        if (twin::LooksLikeScene(file))
+          PrintScene(twin::LoadScene(file));
+        else
+          PrintExperiment(LoadExperiment(file));
       } catch (const InputError& e) {
         spdlog::error("{}", e.what());
         status = kExitBadInput;

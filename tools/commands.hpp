@@ -11,6 +11,8 @@ namespace silotwin::cli {
 using CommandRunner = std::function<int()>;
 
 CommandRunner SetupCheck(CLI::App& cmd);
+CommandRunner SetupCalibrate(CLI::App& cmd);
 CommandRunner SetupFit(CLI::App& cmd);
+CommandRunner SetupSimulate(CLI::App& cmd);
 
 }  // namespace silotwin::cli

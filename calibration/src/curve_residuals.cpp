@@ -80,7 +80,13 @@ MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options) {
   if (options.h_cells < 2) throw InputError("the h grid needs at least 2 cells");
   MeasuredTarget target;
   target.run = measured.name;
-  target.condition = {measured.name, RunExperiment(measured)};
+  target.condition = {measured.name, RunExperiment(measured), 0.0, true};
+  const auto ow = measured.numbers.find("overweight_g");
+  target.condition.overweight_g =
+      ow != measured.numbers.end() ? ow->second : target.condition.experiment.piston.overweight_g;
+  if (const auto present = measured.numbers.find("piston_present");
+      present != measured.numbers.end())
+    target.condition.piston_present = present->second != 0;
   target.window = SelectFlowWindow(measured, options.window);
   const auto& h = measured.at("h_mm").values;
   const auto& t = measured.at("t_s").values;

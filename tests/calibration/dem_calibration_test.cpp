@@ -198,7 +198,8 @@ TEST(DemCalibration, RefusesBadInputs) {
   EXPECT_THROW(Calibrate(model, runs, options), InputError);
   ToyReplay short_truth(ExperimentToml(15, 40, 100), 0.5, 70e6, 1);
   short_truth.fill_mm = 8;  // 0.3 s of start-up, then the collapse: nothing steady
-  const ReplayCondition c{"short", ParseExperiment(ExperimentToml(15, 40, 100), "short")};
+  const ReplayCondition c{"short", ParseExperiment(ExperimentToml(15, 40, 100), "short"), 100,
+                          true};
   const std::vector<silotwin::Run> transient = {short_truth.Simulate(c, {}, {}, {0, 0})};
   EXPECT_THROW(Calibrate(model, transient, Options(model)), InputError);
 }

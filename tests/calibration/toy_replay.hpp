@@ -60,13 +60,13 @@ class ToyReplay : public ReplayModel {
     if (fails && fails(mu, call)) throw RunError(fmt::format("toy replay blew up at mu = {}", mu));
     const Experiment& e = condition.experiment;
     std::string key =
-        fmt::format("{:.17g} {:.17g} {:.17g} {}", mu, young, e.piston.overweight_g, salt_);
+        fmt::format("{:.17g} {:.17g} {:.17g} {}", mu, young, condition.overweight_g, salt_);
     std::mt19937_64 rng(std::hash<std::string>{}(key));
     std::normal_distribution<double> normal(0.0, 1.0);
     const double q_b = e.beverloo_flow_per_s();
     const double lambda_mm = e.silo.diameter_mm / (4 * 0.5 * mu);
     const double stiffness = 1 + eps * std::log(young / 70e6);
-    const double load = beta * e.piston.overweight_g / 100.0;
+    const double load = beta * condition.overweight_g / 100.0;
     std::vector<double> t, h, q;
     double height = fill_mm, noise = 0, time = 0;
     const double phi = 0.5;
@@ -122,7 +122,8 @@ class ToyReplay : public ReplayModel {
 inline Run MeasuredToyRun(const std::string& name, const std::string& experiment_toml,
                           double friction, double young_Pa, unsigned salt) {
   ToyReplay truth(experiment_toml, friction, young_Pa, salt);
-  const ReplayCondition c{name, ParseExperiment(experiment_toml, name + ".experiment.toml")};
+  const Experiment e = ParseExperiment(experiment_toml, name + ".experiment.toml");
+  const ReplayCondition c{name, e, e.piston.overweight_g, true};
   Run run = truth.Simulate(c, {}, {}, ReplayStop{0, 0});
   run.kind = "measurement";
   return run;

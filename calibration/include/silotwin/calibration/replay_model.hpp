@@ -25,10 +25,13 @@ struct ReplayStop {
 };
 
 // One measured condition to replay: the measured run's name and experiment (same apparatus as the
-// model's; the overweight may differ).
+// model's; the overweight may differ). The load on the column is the run's own: a simulated run
+// states it (numbers overweight_g, piston_present), a measured one through its experiment file.
 struct ReplayCondition {
   std::string name;
   Experiment experiment;
+  double overweight_g = 0;
+  bool piston_present = true;
 };
 
 class ReplayModel {

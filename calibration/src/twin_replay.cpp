@@ -1,0 +1,85 @@
+#include "silotwin/calibration/twin_replay.hpp"
+
+#include <sstream>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+#include <unistd.h>
+
+#include "silotwin/core/error.hpp"
+#include "silotwin/core/version.hpp"
+#include "silotwin/twin/simulate.hpp"
+
+namespace silotwin::calib {
+
+namespace {
+
+double* MaterialField(twin::Scene& s, const std::string& name) {
+  if (name == "friction") return &s.material.friction;
+  if (name == "wall_friction") return &s.material.wall_friction;
+  if (name == "restitution") return &s.material.restitution;
+  if (name == "young_modulus_Pa") return &s.material.young_modulus_Pa;
+  return nullptr;
+}
+
+}  // namespace
+
+TwinReplay::TwinReplay(twin::Scene scene, std::filesystem::path work_dir)
+    : scene_(std::move(scene)), work_dir_(std::move(work_dir)) {
+  std::filesystem::create_directories(work_dir_ / "packings");
+}
+
+std::string TwinReplay::identity() const {
+  return fmt::format("silotwin twin {}\n{}\n{}", Version(), scene_.source_text,
+                     scene_.experiment.source_text);
+}
+
+bool TwinReplay::has_parameter(const std::string& name) const {
+  twin::Scene copy = scene_;
+  return MaterialField(copy, name) != nullptr;
+}
+
+double TwinReplay::parameter_value(const std::string& name) const {
+  twin::Scene copy = scene_;
+  const double* field = MaterialField(copy, name);
+  if (!field) throw InputError(fmt::format("the scene has no material parameter '{}'", name));
+  return *field;
+}
+
+Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::string> names,
+                         std::span<const double> values, const ReplayStop& stop) const {
+  twin::Scene s = scene_;
+  for (std::size_t i = 0; i < names.size(); ++i) *MaterialField(s, names[i]) = values[i];
+  s.piston.present = condition.piston_present;
+  s.piston.overweight_g = condition.overweight_g;
+  if (stop.max_time_s > 0) s.run.duration_s = std::min(s.run.duration_s, stop.max_time_s);
+  s.snapshots.interval_s = 0;
+  s.run.threads = 1;  // the calibration runs replays in parallel instead
+  twin::SimulateOptions options;
+  options.output = work_dir_ / fmt::format("replay_{}_{}.h5", ::getpid(), ++counter_);
+  options.packing_cache = work_dir_ / "packings";
+  options.progress = false;
+  const twin::SimulateSummary summary = twin::Simulate(s, options);
+  if (!summary.finished)
+    throw RunError(fmt::format("replay of {} stopped before its end: {}", condition.name,
+                               summary.stop_reason));
+  std::vector<Run> runs = ReadRuns(options.output);
+  std::filesystem::remove(options.output);
+  if (runs.empty()) throw RunError(fmt::format("replay of {} wrote no run", condition.name));
+  return std::move(runs.front());
+}
+
+std::string TwinReplay::SceneWith(std::span<const std::string> names,
+                                  std::span<const double> values) const {
+  toml::table doc = toml::parse(scene_.source_text);
+  toml::table* material = doc["material"].as_table();
+  if (!material)
+    material = doc.insert_or_assign("material", toml::table{}).first->second.as_table();
+  for (std::size_t i = 0; i < names.size(); ++i) material->insert_or_assign(names[i], values[i]);
+  std::ostringstream out;
+  out << "# " << scene_.name << " with the calibrated material (silotwin calibrate)\n"
+      << doc << "\n";
+  return out.str();
+}
+
+}  // namespace silotwin::calib
