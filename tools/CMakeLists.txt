@@ -8,3 +8,6 @@ target_sources(silotwin PRIVATE simulate.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_twin)
 target_sources(silotwin PRIVATE calibrate.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_calibration_twin)
+add_subdirectory(report)  # silotwin_report and its plotly.js asset
+target_sources(silotwin PRIVATE report.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_report)

@@ -14,5 +14,6 @@ CommandRunner SetupCheck(CLI::App& cmd);
 CommandRunner SetupCalibrate(CLI::App& cmd);
 CommandRunner SetupFit(CLI::App& cmd);
 CommandRunner SetupSimulate(CLI::App& cmd);
+CommandRunner SetupReport(CLI::App& cmd);
 
 }  // namespace silotwin::cli

@@ -35,7 +35,8 @@ const Subcommand kSubcommands[] = {
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres",
      silotwin::cli::SetupCalibrate},
     {"fit", "fit Beverloo or the dissipation master curve to runs", silotwin::cli::SetupFit},
-    {"report", "write the HTML report: experiment and simulation side by side", nullptr},
+    {"report", "write the HTML report: experiment and simulation side by side",
+     silotwin::cli::SetupReport},
     {"render", "render synthetic experiment videos with exact ground truth", nullptr},
 };
 
