@@ -1,0 +1,39 @@
+// The ReplayModel of the real silo twin (silotwin/twin/simulate.hpp): each replay is the scene
+// with the fitted material parameters and the measured run's load (overweight, piston), run by
+// twin::Simulate into a scratch file and read back. Settled packings go into a packing cache
+// folder, so that replays whose parameters do not change the settling share one packing (the twin
+// keys it by everything that determines it: a change of friction or stiffness re-settles).
+// ReplayStop: the twin stops by time, so a replay runs for the stop's max_time_s at most (capped by
+// the scene's own [run] duration_s); it has no stop at a given height. Snapshots are off.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+
+#include "silotwin/calibration/replay_model.hpp"
+#include "silotwin/twin/scene.hpp"
+
+namespace silotwin::calib {
+
+class TwinReplay : public ReplayModel {
+ public:
+  // `work_dir` holds the scratch runs and the packing cache; created if missing.
+  TwinReplay(twin::Scene scene, std::filesystem::path work_dir);
+
+  const Experiment& experiment() const override { return scene_.experiment; }
+  std::string identity() const override;
+  bool has_parameter(const std::string& name) const override;
+  double parameter_value(const std::string& name) const override;
+  Run Simulate(const ReplayCondition& condition, std::span<const std::string> names,
+               std::span<const double> values, const ReplayStop& stop) const override;
+  // The scene text with [material] values replaced (comments are not kept).
+  std::string SceneWith(std::span<const std::string> names,
+                        std::span<const double> values) const override;
+
+ private:
+  twin::Scene scene_;
+  std::filesystem::path work_dir_;
+  mutable std::atomic<int> counter_{0};
+};
+
+}  // namespace silotwin::calib

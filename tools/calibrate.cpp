@@ -1,0 +1,117 @@
+// silotwin calibrate --measured RUN.h5... --scene SCENE.toml --fit friction,young -o CALIB.h5:
+// fits the twin's material parameters to measured runs with Ceres
+// (calibration/dem_calibration.hpp).
+#include <memory>
+#include <optional>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+#include "silotwin/calibration/dem_calibration.hpp"
+#include "silotwin/calibration/twin_replay.hpp"
+#include "silotwin/core/calibration_file.hpp"
+#include "silotwin/core/error.hpp"
+#include "silotwin/core/timeseries.hpp"
+#include "silotwin/twin/scene.hpp"
+
+namespace silotwin::cli {
+
+namespace {
+
+struct CalibrateArgs {
+  std::vector<std::string> measured;
+  std::string scene;
+  std::string fit = "friction,young";
+  std::string bounds;
+  std::string output;
+  std::string cache;     // default: <output>.cache.jsonl
+  std::string work_dir;  // default: <output>.replays
+  std::string residuals = "Q";
+  unsigned jobs = 2;
+  int max_iterations = 12;
+  std::size_t cells = 20;
+  std::optional<double> t_begin, t_end, h_low, h_high;
+  double transient = 0.15;
+};
+
+int RunCalibrate(const CalibrateArgs& a) {
+  const twin::Scene scene = twin::LoadScene(a.scene);
+  const calib::TwinReplay model(scene, a.work_dir.empty() ? a.output + ".replays" : a.work_dir);
+  std::vector<Run> measured;
+  for (const auto& file : a.measured)
+    for (auto& run : ReadRuns(file)) {
+      run.name = fmt::format("{}:{}", file, run.name);
+      measured.push_back(std::move(run));
+    }
+  calib::CalibrationOptions options;
+  options.parameters = calib::ParseParameters(a.fit, a.bounds, model);
+  options.jobs = a.jobs;
+  options.max_iterations = a.max_iterations;
+  options.cache_file = a.cache.empty() ? a.output + ".cache.jsonl" : a.cache;
+  options.residuals.h_cells = a.cells;
+  options.residuals.use_Q_of_h = a.residuals.find('Q') != std::string::npos;
+  options.residuals.use_h_of_t = a.residuals.find('h') != std::string::npos;
+  auto& w = options.residuals.window;
+  w.t_begin_s = a.t_begin;
+  w.t_end_s = a.t_end;
+  w.h_low_mm = a.h_low;
+  w.h_high_mm = a.h_high;
+  w.transient_fraction = a.transient;
+
+  CalibrationResult result = calib::Calibrate(model, measured, options);
+  const Provenance p = Provenance::Current();
+  result.info["tool_version"] = p.tool_version;
+  result.info["command_line"] = p.command_line;
+  result.info["created_utc"] = p.created_utc;
+  result.info["scene_file"] = a.scene;
+  result.files["scene.toml"] = scene.source_text;
+  result.files["experiment.toml"] = scene.experiment.source_text;
+  WriteCalibration(a.output, result);
+  fmt::print("calibration of {} against {} measured run(s):\n{}", scene.name, measured.size(),
+             calib::Summarize(result));
+  spdlog::info("wrote {} (calibrated scene in /files/calibrated_scene.toml)", a.output);
+  return kExitOk;
+}
+
+}  // namespace
+
+CommandRunner SetupCalibrate(CLI::App& cmd) {
+  auto a = std::make_shared<CalibrateArgs>();
+  cmd.add_option("--measured", a->measured, "measured runs (.h5); every run in them is fitted")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd.add_option("--scene", a->scene, "the scene the twin replays")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd.add_option("--fit", a->fit, "parameters: friction, wall_friction, restitution, young")
+      ->capture_default_str();
+  cmd.add_option("--bounds", a->bounds, "NAME=LOWER:UPPER,... (defaults per parameter)");
+  cmd.add_option("-o,--output", a->output, "CALIB.h5")->required();
+  cmd.add_option("--cache", a->cache, "evaluation cache (default OUTPUT.cache.jsonl)");
+  cmd.add_option("--work-dir", a->work_dir,
+                 "scratch replays and packings (default OUTPUT.replays)");
+  cmd.add_option("--residuals", a->residuals, "Q (Q on an h grid), h (h(t)) or Q,h")
+      ->check(CLI::IsMember({"Q", "h", "Q,h", "h,Q"}))
+      ->capture_default_str();
+  cmd.add_option("-j,--jobs", a->jobs, "replays run in parallel")->check(CLI::Range(1, 256));
+  cmd.add_option("--max-iterations", a->max_iterations, "Ceres iterations")
+      ->check(CLI::Range(1, 1000));
+  cmd.add_option("--cells", a->cells, "cells of the h grid")->check(CLI::Range(2, 1000));
+  cmd.add_option("--t-begin", a->t_begin, "window start, s (replaces the default window)");
+  cmd.add_option("--t-end", a->t_end, "window end, s");
+  cmd.add_option("--h-low", a->h_low, "window: lowest column height, mm");
+  cmd.add_option("--h-high", a->h_high, "window: highest column height, mm");
+  cmd.add_option("--transient", a->transient, "fraction cut at each end of the flowing part")
+      ->check(CLI::Range(0.0, 0.45));
+  cmd.footer(
+      "Examples:\n"
+      "  silotwin calibrate --measured ow30.h5 ow60.h5 --scene forced_small.toml -o CALIB.h5\n"
+      "  silotwin calibrate --measured run.h5 --scene s.toml --fit friction "
+      "--bounds friction=0.2:1.0 -o CALIB.h5\n"
+      "A restarted calibration with the same -o reuses every replay in OUTPUT.cache.jsonl.\n"
+      "Parameters the data cannot determine are reported as such, with the flat direction.");
+  return [a]() { return RunCalibrate(*a); };
+}
+
+}  // namespace silotwin::cli
