@@ -6,4 +6,4 @@ silotwin_add_tests(silotwin_dem_tests
 silotwin_add_tests(silotwin_dem_long_tests
   SOURCES energy_long_test.cpp
   LIBS silotwin_dem
-  LABELS long)  # one label: silotwin_add_tests passes a list to gtest_discover_tests as separate words
+  LABELS long)

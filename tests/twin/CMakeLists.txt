@@ -6,4 +6,4 @@ silotwin_add_tests(twin_tests
 silotwin_add_tests(twin_long_tests
   SOURCES simulate_long_test.cpp
   LIBS silotwin_twin
-  LABELS twin long)
+  LABELS long)
