@@ -1,0 +1,92 @@
+// The measuring core: B-spline interpolation, edge centroids and profile registration against
+// analytic profiles.
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "silotwin/vision/profile.hpp"
+
+namespace silotwin::vision {
+namespace {
+
+// Area-sampled step of height 1 at `edge` blurred by a Gaussian of `sigma` (pixel k covers
+// [k - 1/2, k + 1/2]): exact integral of Phi((x - edge) / sigma).
+double SampledStep(int k, double edge, double sigma) {
+  auto integral = [&](double x) {  // integral of Phi(t / sigma) dt up to x - edge
+    const double t = x - edge;
+    if (sigma <= 0) return std::max(0.0, t);
+    const double z = t / sigma;
+    return t * 0.5 * std::erfc(-z / std::sqrt(2.0)) +
+           sigma * std::exp(-0.5 * z * z) / std::sqrt(2 * M_PI);
+  };
+  return integral(k + 0.5) - integral(k - 0.5);
+}
+
+TEST(CubicSpline, InterpolatesItsSamplesAndSmoothFunctionsExactly) {
+  std::vector<double> s;
+  for (int k = 0; k < 40; ++k) s.push_back(std::sin(0.3 * k));
+  const CubicSpline spline(s, 10.0);
+  for (int k = 0; k < 40; ++k)
+    EXPECT_NEAR(spline.value(10.0 + k), s[static_cast<std::size_t>(k)], 1e-9);
+  // Between samples, a band-limited function is reproduced to O(h^4): 0.3^4 / 384 ~ 2e-5.
+  for (double x = 15.3; x < 40; x += 1.7) {
+    EXPECT_NEAR(spline.value(x), std::sin(0.3 * (x - 10.0)), 1e-4) << x;
+    EXPECT_NEAR(spline.derivative(x), 0.3 * std::cos(0.3 * (x - 10.0)), 1e-3) << x;
+  }
+}
+
+TEST(EdgeCentroid, ExactForAreaSampledEdgesOfAnyBlur) {
+  for (double sigma : {0.0, 0.4, 1.2})
+    for (double edge = 10.0; edge < 11.0; edge += 0.13) {
+      std::vector<double> p;
+      for (int k = 0; k < 24; ++k) p.push_back(0.2 + 0.5 * SampledStep(k, edge, sigma));
+      // 1e-5: the Gaussian tails beyond the +-6 px window (erfc(6 / 1.2 / sqrt 2) ~ 6e-7 each)
+      EXPECT_NEAR(EdgeCentroid(p, 4, 18), edge, 1e-5) << "sigma " << sigma;
+    }
+}
+
+TEST(Register, RecoversSubPixelShiftGainAndOffset) {
+  auto profile = [](double shift, double gain, double offset, std::vector<double>& out) {
+    out.clear();
+    for (int k = 0; k < 80; ++k) {
+      // a piston: rising face at 20, falling face at 50, blur 0.7 px
+      const double v =
+          0.4 + 0.4 * SampledStep(k, 20 + shift, 0.7) - 0.2 * SampledStep(k, 50 + shift, 0.7);
+      out.push_back(gain * v + offset);
+    }
+  };
+  std::vector<double> ref, cur;
+  profile(0, 1, 0, ref);
+  const CubicSpline spline(ref, 0.0);
+  for (double d : {0.0, 0.25, 0.5, 2.37, -3.81}) {
+    profile(d, 1.1, -0.05, cur);
+    const auto r = Register(spline, 15, 55, cur, 0.0, std::round(d), RegistrationParams{});
+    ASSERT_TRUE(r.has_value());
+    // 5e-3: the interpolation bias of a pixel-sampled reference (2.6e-3 px measured at this blur;
+    // the tracker's stacked quarter-pixel reference removes it)
+    EXPECT_NEAR(r->shift, d, 5e-3);
+    EXPECT_NEAR(r->gain, 1.1, 1e-3);
+    EXPECT_NEAR(r->offset, -0.05, 1e-3);
+  }
+}
+
+TEST(Register, IgnoresAnOccludedBlockOfRows) {
+  std::vector<double> ref, cur;
+  for (int k = 0; k < 80; ++k)
+    ref.push_back(0.4 + 0.4 * SampledStep(k, 20, 0.7) - 0.2 * SampledStep(k, 50, 0.7) +
+                  0.03 * std::sin(0.7 * k));
+  const CubicSpline spline(ref, 0.0);
+  for (int k = 0; k < 80; ++k) {
+    const double x = k - 1.3;
+    cur.push_back(spline.value(x));
+  }
+  for (int k = 30; k < 38; ++k) cur[static_cast<std::size_t>(k)] = 0.1;  // a clamp in front
+  const auto r = Register(spline, 15, 55, cur, 0.0, 1.0, RegistrationParams{});
+  ASSERT_TRUE(r.has_value());
+  EXPECT_NEAR(r->shift, 1.3, 5e-3);
+  EXPECT_LT(r->inlier_fraction, 0.85);
+}
+
+}  // namespace
+}  // namespace silotwin::vision

@@ -1,0 +1,105 @@
+// Axial intensity profiles of the tube and their sub-pixel registration: the measuring core of the
+// tracker.
+//
+// A profile is the mean intensity across the central band of the tube at each ideal image row. It
+// is sampled along the images of ideal horizontal lines (through CameraGeometry), so roll and
+// distortion do not smear the piston's faces; the frame itself is never resampled.
+//
+// Registration finds the shift d, gain a and offset b with P(y) ~ a R(y - d) + b over the rigid
+// piston's rows, R a cubic B-spline through the reference profile. Gain and offset absorb flicker;
+// Tukey reweighting drops rows hidden by a clamp, reflections or clinging grains.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include <opencv2/core/mat.hpp>
+
+#include "silotwin/vision/camera.hpp"
+
+namespace silotwin::vision {
+
+struct SampleTap {
+  int offset;  // index of the top-left pixel of the bilinear tap, -1 if outside the image
+  float wx, wy;
+};
+
+// Precomputed sample points of the tube's central band: for every ideal row y in [row_begin,
+// row_end) and every column offset in [-half_width, half_width] around the axis, the bilinear
+// taps in the recorded image.
+class ProfileSampler {
+ public:
+  ProfileSampler(const CameraGeometry& camera, double axis_x_px, int half_width_px, int row_begin,
+                 int row_end);
+  // Mean over the band for ideal rows [begin, end) (clipped to the sampler's rows); rows whose
+  // taps fall outside the image read as NaN.
+  std::vector<double> Sample(const cv::Mat& gray, int begin, int end) const;
+  int row_begin() const { return row_begin_; }
+  int row_end() const { return row_end_; }
+
+ private:
+  using Tap = SampleTap;
+  int row_begin_, row_end_, columns_;
+  int image_cols_ = 0;
+  std::vector<Tap> taps_;  // row-major: (row - row_begin) * columns_ + column
+};
+
+// Cubic B-spline through uniformly spaced samples (sample k at position origin + k * spacing).
+class CubicSpline {
+ public:
+  CubicSpline() = default;
+  CubicSpline(std::vector<double> samples, double origin, double spacing = 1.0);
+  double value(double x) const;
+  double derivative(double x) const;
+  double begin() const { return origin_; }
+  double end() const {
+    return origin_ + spacing_ * (static_cast<double>(coefficients_.size()) - 1);
+  }
+
+ private:
+  std::vector<double> coefficients_;
+  double origin_ = 0, spacing_ = 1;
+};
+
+struct Registration {
+  double shift = 0;  // d: the current profile is the reference moved by d rows
+  double gain = 1, offset = 0;
+  double shift_sigma = 0;   // standard error of d from the residuals
+  double residual_rms = 0;  // of the inlier rows, intensity units
+  double inlier_fraction = 0;
+  int iterations = 0;
+};
+
+struct RegistrationParams {
+  int search_radius = 6;  // whole-row steps searched around the prediction
+  int max_iterations = 30;
+  double tukey_c = 4.685;     // Tukey biweight constant, in robust standard deviations
+  double noise_floor = 0.01;  // least robust scale (intensity 0..1), ~2.5 8-bit levels: keeps
+                              // interpolation error at sharp faces from counting as outliers
+};
+
+// Registers `current` (samples at rows current_origin + k) to the reference over the reference
+// rows [ref_first, ref_last] (the piston window), starting from the predicted shift. Returns
+// nothing when too few rows overlap or the fit does not converge.
+std::optional<Registration> Register(const CubicSpline& reference, double ref_first,
+                                     double ref_last, const std::vector<double>& current,
+                                     double current_origin, double predicted_shift,
+                                     const RegistrationParams& params);
+
+// Sub-pixel position of the single edge inside samples [first, last] (indices into `profile`):
+// the centroid of the forward differences after subtracting the plateau levels. Exact for an
+// area-sampled edge of any symmetric blur between flat plateaus (DESIGN note in profile.cpp).
+// `sigma` (optional) receives its standard error for profile noise `noise` per sample.
+double EdgeCentroid(const std::vector<double>& profile, int first, int last, double noise = 0,
+                    double* sigma = nullptr);
+// Where samples (sample k at origin + k * spacing) cross the mean of the two plateaus beside an
+// edge near `near`: the plateaus are the medians of the samples between `inner` and `outer` rows
+// away on either side. For a symmetric blur this is the edge itself, and plateau texture enters
+// only through the medians (no lever arm as in the centroid). NaN if there is no crossing.
+double EdgeMidCrossing(const std::vector<double>& samples, double origin, double spacing,
+                       double near, double inner = 1.5, double outer = 3.5);
+
+// Robust noise of a profile: 1.4826 MAD of second differences / sqrt(6) over [first, last].
+double ProfileNoise(const std::vector<double>& profile, int first, int last);
+
+}  // namespace silotwin::vision

@@ -1,0 +1,317 @@
+#include "silotwin/vision/profile.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <opencv2/core.hpp>
+
+namespace silotwin::vision {
+
+ProfileSampler::ProfileSampler(const CameraGeometry& camera, double axis_x_px, int half_width_px,
+                               int row_begin, int row_end)
+    : row_begin_(row_begin),
+      row_end_(std::max(row_begin, row_end)),
+      columns_(2 * half_width_px + 1) {
+  const cv::Size size = camera.image_size();
+  image_cols_ = size.width;
+  taps_.resize(static_cast<std::size_t>(row_end_ - row_begin_) *
+               static_cast<std::size_t>(columns_));
+  std::size_t i = 0;
+  for (int y = row_begin_; y < row_end_; ++y)
+    for (int j = -half_width_px; j <= half_width_px; ++j, ++i) {
+      const cv::Point2d p = camera.ToImage({axis_x_px + j, static_cast<double>(y)});
+      const double fx = std::floor(p.x), fy = std::floor(p.y);
+      Tap tap{-1, 0, 0};
+      if (fx >= 0 && fy >= 0 && fx + 1 < size.width && fy + 1 < size.height) {
+        tap.offset = static_cast<int>(fy) * size.width + static_cast<int>(fx);
+        tap.wx = static_cast<float>(p.x - fx);
+        tap.wy = static_cast<float>(p.y - fy);
+      } else if (fx >= 0 && fy >= 0 && p.x == fx && p.y == fy && fx < size.width &&
+                 fy < size.height) {
+        tap.offset = static_cast<int>(fy) * size.width + static_cast<int>(fx);  // last row/col
+      }
+      taps_[i] = tap;
+    }
+}
+
+namespace {
+
+template <typename Pixel>
+double BandMean(const Pixel* data, int cols, const SampleTap* taps, int n) {
+  float sum = 0;
+  for (int j = 0; j < n; ++j) {
+    const SampleTap& t = taps[j];
+    if (t.offset < 0) return std::numeric_limits<double>::quiet_NaN();
+    const Pixel* p = data + t.offset;
+    if (t.wx == 0.0f && t.wy == 0.0f) {
+      sum += static_cast<float>(p[0]);
+      continue;
+    }
+    const float top =
+        static_cast<float>(p[0]) + t.wx * (static_cast<float>(p[1]) - static_cast<float>(p[0]));
+    const float bottom = static_cast<float>(p[cols]) +
+                         t.wx * (static_cast<float>(p[cols + 1]) - static_cast<float>(p[cols]));
+    sum += top + t.wy * (bottom - top);
+  }
+  return static_cast<double>(sum) / n;
+}
+
+}  // namespace
+
+std::vector<double> ProfileSampler::Sample(const cv::Mat& gray, int begin, int end) const {
+  begin = std::max(begin, row_begin_);
+  end = std::min(end, row_end_);
+  std::vector<double> out(static_cast<std::size_t>(std::max(0, end - begin)));
+  CV_Assert(gray.isContinuous() && gray.cols == image_cols_);
+  for (int y = begin; y < end; ++y) {
+    const Tap* taps = taps_.data() + static_cast<std::size_t>(y - row_begin_) * columns_;
+    out[static_cast<std::size_t>(y - begin)] =
+        gray.depth() == CV_16U ? BandMean(gray.ptr<std::uint16_t>(), gray.cols, taps, columns_)
+                               : BandMean(gray.ptr<std::uint8_t>(), gray.cols, taps, columns_);
+  }
+  return out;
+}
+
+// ---- cubic B-spline (Unser's recursive prefilter, mirror boundaries) ----
+
+CubicSpline::CubicSpline(std::vector<double> s, double origin, double spacing)
+    : origin_(origin), spacing_(spacing) {
+  const double z = std::sqrt(3.0) - 2.0;
+  const std::size_t n = s.size();
+  if (n >= 2) {
+    // causal init: sum z^k s_k (truncated where z^k < 1e-12)
+    double sum = s[0], zk = z;
+    for (std::size_t k = 1; k < n && std::abs(zk) > 1e-12; ++k, zk *= z) sum += zk * s[k];
+    s[0] = sum;
+    for (std::size_t k = 1; k < n; ++k) s[k] += z * s[k - 1];
+    s[n - 1] = (z / (z * z - 1.0)) * (s[n - 1] + z * s[n - 2]);
+    for (std::size_t k = n - 1; k-- > 0;) s[k] = z * (s[k + 1] - s[k]);
+    for (double& c : s) c *= 6.0;
+  }
+  coefficients_ = std::move(s);
+}
+
+namespace {
+inline void Bspline3(double t, double w[4], double dw[4]) {
+  // weights of coefficients k-1, k, k+1, k+2 at fractional position t in [0, 1)
+  const double t2 = t * t, t3 = t2 * t, u = 1.0 - t;
+  w[0] = u * u * u / 6.0;
+  w[1] = (3 * t3 - 6 * t2 + 4) / 6.0;
+  w[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0;
+  w[3] = t3 / 6.0;
+  dw[0] = -u * u / 2.0;
+  dw[1] = (9 * t2 - 12 * t) / 6.0;
+  dw[2] = (-9 * t2 + 6 * t + 3) / 6.0;
+  dw[3] = t2 / 2.0;
+}
+}  // namespace
+
+static double Eval(const std::vector<double>& c, double x, bool derivative) {
+  const int n = static_cast<int>(c.size());
+  if (n == 0) return 0;
+  const double fk = std::floor(x);
+  const int k = static_cast<int>(fk);
+  double w[4], dw[4];
+  Bspline3(x - fk, w, dw);
+  double v = 0;
+  for (int i = 0; i < 4; ++i) {
+    int idx = k - 1 + i;  // mirror boundary
+    if (idx < 0) idx = -idx;
+    if (idx >= n) idx = 2 * (n - 1) - idx;
+    idx = std::clamp(idx, 0, n - 1);
+    v += (derivative ? dw[i] : w[i]) * c[static_cast<std::size_t>(idx)];
+  }
+  return v;
+}
+
+double CubicSpline::value(double x) const {
+  return Eval(coefficients_, (x - origin_) / spacing_, false);
+}
+double CubicSpline::derivative(double x) const {
+  return Eval(coefficients_, (x - origin_) / spacing_, true) / spacing_;
+}
+
+// ---- registration ----
+
+std::optional<Registration> Register(const CubicSpline& reference, double ref_first,
+                                     double ref_last, const std::vector<double>& current,
+                                     double current_origin, double predicted_shift,
+                                     const RegistrationParams& params) {
+  const int n = static_cast<int>(current.size());
+  auto cur = [&](int k) { return current[static_cast<std::size_t>(k)]; };
+  // Rows of `current` that see reference rows [ref_first, ref_last] at shift d.
+  auto rows_for = [&](double d, int& k0, int& k1) {
+    k0 = std::max(0, static_cast<int>(std::ceil(ref_first + d - current_origin)));
+    k1 = std::min(n - 1, static_cast<int>(std::floor(ref_last + d - current_origin)));
+  };
+  const double span = ref_last - ref_first;
+
+  // 1) integer search: best normalised cross-correlation near the prediction.
+  double best_d = predicted_shift, best_score = -2, best_gain = 1, best_offset = 0;
+  for (int s = -params.search_radius; s <= params.search_radius; ++s) {
+    const double d = predicted_shift + s;  // keeps the prediction's sub-pixel part
+    int k0, k1;
+    rows_for(d, k0, k1);
+    if (k1 - k0 < 0.8 * span) continue;
+    double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    int m = 0;
+    for (int k = k0; k <= k1; ++k) {
+      const double y = cur(k), x = reference.value(current_origin + k - d);
+      if (!std::isfinite(y)) continue;
+      sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
+    }
+    if (m < 4) continue;
+    const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
+    const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
+    if (score > best_score) {
+      best_score = score, best_d = d;
+      best_gain = vx > 0 ? cov / vx : 1.0;
+      best_offset = (sy - best_gain * sx) / m;
+    }
+  }
+  if (best_score <= -2) return std::nullopt;
+
+  // 2) Gauss-Newton on (d, a, b) with Tukey reweighting (IRLS).
+  Registration r;
+  r.shift = best_d;
+  r.gain = best_gain;
+  r.offset = best_offset;
+  std::vector<double> res;
+  double scale = 0;
+  for (int it = 0; it < params.max_iterations; ++it) {
+    int k0, k1;
+    rows_for(r.shift, k0, k1);
+    if (k1 - k0 < 0.6 * span) return std::nullopt;
+    res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
+    for (int k = k0; k <= k1; ++k) {
+      const double x = current_origin + k - r.shift;
+      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * reference.value(x) + r.offset);
+    }
+    // robust scale: 1.4826 MAD of the residuals (recomputed every iteration, floored)
+    std::vector<double> absr;
+    for (double v : res)
+      if (std::isfinite(v)) absr.push_back(std::abs(v));
+    if (absr.size() < 4) return std::nullopt;
+    std::nth_element(absr.begin(), absr.begin() + static_cast<long>(absr.size() / 2), absr.end());
+    // The floor keeps a near-perfect fit (clean video) from calling its own edges outliers.
+    scale = std::max(1.4826 * absr[absr.size() / 2], params.noise_floor);
+    const double c = params.tukey_c * (it < 3 ? 4.0 : 1.0);  // wide at first: far from the fit
+    double A[3][3] = {}, g[3] = {};
+    double wsum = 0, wres2 = 0;
+    int inliers = 0, used = 0;
+    for (int k = k0; k <= k1; ++k) {
+      const double e = res[static_cast<std::size_t>(k - k0)];
+      if (!std::isfinite(e)) continue;
+      ++used;
+      const double u = e / (c * scale);
+      if (std::abs(u) >= 1) continue;
+      const double w = (1 - u * u) * (1 - u * u);
+      ++inliers;
+      const double x = current_origin + k - r.shift;
+      const double J[3] = {r.gain * reference.derivative(x), reference.value(x), 1.0};
+      for (int i = 0; i < 3; ++i) {
+        g[i] += w * J[i] * e;
+        for (int j = 0; j < 3; ++j) A[i][j] += w * J[i] * J[j];
+      }
+      wsum += w, wres2 += w * e * e;
+    }
+    if (inliers < 6) return std::nullopt;
+    cv::Matx33d M(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
+    cv::Vec3d step;
+    if (!cv::solve(M, cv::Vec3d(g[0], g[1], g[2]), step, cv::DECOMP_CHOLESKY)) return std::nullopt;
+    // residual e = P - (a R(y - d) + b): de/dd = a R', de/da = -R, de/db = -1
+    r.shift -= step[0];
+    r.gain += step[1];
+    r.offset += step[2];
+    r.iterations = it + 1;
+    const double sigma2 = wres2 / std::max(1.0, wsum - 3.0);
+    const cv::Matx33d cov = M.inv(cv::DECOMP_CHOLESKY) * sigma2;
+    r.shift_sigma = std::sqrt(std::max(0.0, cov(0, 0)));
+    r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
+    r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
+    if (std::abs(step[0]) > params.search_radius + 2.0) return std::nullopt;
+    if (std::abs(step[0]) < 1e-6 && it > 3) break;
+  }
+  return r;
+}
+
+// For an area-sampled profile S integrated over pixels, sum_k (k + 1/2)(P[k+1] - P[k]) over a
+// window with flat ends telescopes to the exact integral of the edge's derivative times position:
+// the edge's centre plus the (zero) mean of a symmetric blur, whatever its width.
+double EdgeCentroid(const std::vector<double>& p, int first, int last, double noise,
+                    double* sigma) {
+  first = std::max(first, 0);
+  last = std::min(last, static_cast<int>(p.size()) - 1);
+  if (last - first < 2) return std::numeric_limits<double>::quiet_NaN();
+  double num = 0, den = 0;
+  for (int k = first; k < last; ++k) {
+    const double d = p[static_cast<std::size_t>(k + 1)] - p[static_cast<std::size_t>(k)];
+    if (!std::isfinite(d)) return std::numeric_limits<double>::quiet_NaN();
+    num += (k + 0.5) * d;
+    den += d;
+  }
+  if (den == 0) return std::numeric_limits<double>::quiet_NaN();
+  const double c = num / den;
+  if (sigma) {
+    // first-order propagation: dc/dP_j = -1/D inside, (c - first - 1/2)/D and (last - 1/2 - c)/D
+    // at the ends
+    const double inner = static_cast<double>(last - first - 1);
+    const double a = c - first - 0.5, b = last - 0.5 - c;
+    *sigma = noise * std::sqrt(inner + a * a + b * b) / std::abs(den);
+  }
+  return c;
+}
+
+double ProfileNoise(const std::vector<double>& p, int first, int last) {
+  first = std::max(first, 1);
+  last = std::min(last, static_cast<int>(p.size()) - 2);
+  std::vector<double> d2;
+  for (int k = first; k <= last; ++k) {
+    const auto u = static_cast<std::size_t>(k);
+    const double v = p[u + 1] - 2 * p[u] + p[u - 1];
+    if (std::isfinite(v)) d2.push_back(std::abs(v));
+  }
+  if (d2.empty()) return 0;
+  std::nth_element(d2.begin(), d2.begin() + static_cast<long>(d2.size() / 2), d2.end());
+  return 1.4826 * d2[d2.size() / 2] / std::sqrt(6.0);
+}
+
+}  // namespace silotwin::vision
+
+namespace silotwin::vision {
+
+double EdgeMidCrossing(const std::vector<double>& s, double origin, double spacing, double near,
+                       double inner, double outer) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const int n = static_cast<int>(s.size());
+  auto index = [&](double x) { return (x - origin) / spacing; };
+  auto median_between = [&](double a, double b) {
+    std::vector<double> v;
+    for (int k = static_cast<int>(std::ceil(index(std::min(a, b))));
+         k <= static_cast<int>(std::floor(index(std::max(a, b)))); ++k)
+      if (k >= 0 && k < n && std::isfinite(s[static_cast<std::size_t>(k)]))
+        v.push_back(s[static_cast<std::size_t>(k)]);
+    if (v.empty()) return nan;
+    std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  const double before = median_between(near - outer, near - inner);
+  const double after = median_between(near + inner, near + outer);
+  if (!std::isfinite(before) || !std::isfinite(after) || before == after) return nan;
+  const double mid = 0.5 * (before + after);
+  // the crossing closest to `near` within the inner zone
+  double best = nan, best_dist = inner + spacing;
+  const int k0 = std::max(0, static_cast<int>(std::floor(index(near - inner))));
+  const int k1 = std::min(n - 2, static_cast<int>(std::ceil(index(near + inner))));
+  for (int k = k0; k <= k1; ++k) {
+    const double a = s[static_cast<std::size_t>(k)] - mid,
+                 b = s[static_cast<std::size_t>(k + 1)] - mid;
+    if (!std::isfinite(a) || !std::isfinite(b) || (a > 0) == (b > 0) || a == b) continue;
+    const double x = origin + (k + a / (a - b)) * spacing;
+    if (std::abs(x - near) < best_dist) best_dist = std::abs(x - near), best = x;
+  }
+  return best;
+}
+
+}  // namespace silotwin::vision
