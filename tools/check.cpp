@@ -15,10 +15,10 @@ namespace {
 void PrintExperiment(const Experiment& e) {
   const double n = e.number_density_per_m3();
   fmt::print("{}: valid experiment file ({})\n", e.source_path, e.name);
-  fmt::print("  silo             Ds = {:g} mm, orifice D = {:g} mm, height {:g} mm, cross-section "
-             "A_s = {:.1f} mm^2\n",
-             e.silo.diameter_mm, e.silo.orifice_mm, e.silo.height_mm,
-             e.silo_cross_section_m2() * 1e6);
+  fmt::print(
+      "  silo             Ds = {:g} mm, orifice D = {:g} mm, height {:g} mm, cross-section "
+      "A_s = {:.1f} mm^2\n",
+      e.silo.diameter_mm, e.silo.orifice_mm, e.silo.height_mm, e.silo_cross_section_m2() * 1e6);
   fmt::print("  grains           d = {:g} mm, mass {:.4g} kg, packing fraction {:.3f}\n",
              e.grains.diameter_mm, e.grain_mass_kg(), e.packing_fraction());
   fmt::print("  number density   rho_b/m = {:.4g} grains/m^3 ({:.1f} grains per mm of column)\n", n,
@@ -29,9 +29,10 @@ void PrintExperiment(const Experiment& e) {
     fmt::print("  fill             not given ([silo] fill_height_mm)\n");
   const double q = e.beverloo_flow_per_s();
   if (q > 0)
-    fmt::print("  Beverloo         Q = {:.4g} grains/s (C = {:g}, k = {:g}) = {:.4g} g/s; "
-               "unforced descent {:.3g} mm/s\n",
-               q, e.beverloo.C, e.beverloo.k, q * e.grain_mass_kg() * 1e3, q / e.grains_per_mm());
+    fmt::print(
+        "  Beverloo         Q = {:.4g} grains/s (C = {:g}, k = {:g}) = {:.4g} g/s; "
+        "unforced descent {:.3g} mm/s\n",
+        q, e.beverloo.C, e.beverloo.k, q * e.grain_mass_kg() * 1e3, q / e.grains_per_mm());
   else
     fmt::print("  Beverloo         not applicable: orifice D = {:g} mm <= k d = {:g} mm\n",
                e.silo.orifice_mm, e.beverloo.k * e.grains.diameter_mm);
@@ -40,10 +41,9 @@ void PrintExperiment(const Experiment& e) {
   if (e.camera.fps || e.camera.mm_per_px)
     fmt::print("  camera           {} fps, {}\n",
                e.camera.fps ? fmt::format("{:g}", *e.camera.fps) : std::string("(from video)"),
-               e.camera.mm_per_px
-                   ? fmt::format("{:g} mm/px, base at row {:g}", *e.camera.mm_per_px,
-                                 *e.camera.base_y_px)
-                   : std::string("scale and base inferred from the image"));
+               e.camera.mm_per_px ? fmt::format("{:g} mm/px, base at row {:g}", *e.camera.mm_per_px,
+                                                *e.camera.base_y_px)
+                                  : std::string("scale and base inferred from the image"));
 }
 
 }  // namespace

@@ -11,5 +11,7 @@ namespace silotwin::cli {
 using CommandRunner = std::function<int()>;
 
 CommandRunner SetupCheck(CLI::App& cmd);
+CommandRunner SetupTrack(CLI::App& cmd);
+CommandRunner SetupRender(CLI::App& cmd);
 
 }  // namespace silotwin::cli

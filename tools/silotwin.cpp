@@ -5,9 +5,9 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
 
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
@@ -29,12 +29,14 @@ struct Subcommand {
 const Subcommand kSubcommands[] = {
     {"check", "validate experiment and scene files and print what follows from them",
      silotwin::cli::SetupCheck},
-    {"track", "track the piston in videos: h(t) and Q(t) into the time-series format", nullptr},
+    {"track", "track the piston in videos: h(t) and Q(t) into the time-series format",
+     silotwin::cli::SetupTrack},
     {"simulate", "replay an experiment in the DEM engine (scene file -> time series)", nullptr},
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres", nullptr},
     {"fit", "fit Beverloo or the dissipation master curve to runs", nullptr},
     {"report", "write the HTML report: experiment and simulation side by side", nullptr},
-    {"render", "render synthetic experiment videos with exact ground truth", nullptr},
+    {"render", "render synthetic experiment videos with exact ground truth",
+     silotwin::cli::SetupRender},
 };
 
 CommandRunner NotBuilt(CLI::App& cmd) {
@@ -42,9 +44,10 @@ CommandRunner NotBuilt(CLI::App& cmd) {
   cmd.footer("This subcommand is not built in this version of silotwin.");
   const std::string name = cmd.get_name();
   return [name]() {
-    spdlog::error("'{}' is not built in this version of silotwin ({}); see the README for what "
-                  "is available",
-                  name, silotwin::Version());
+    spdlog::error(
+        "'{}' is not built in this version of silotwin ({}); see the README for what "
+        "is available",
+        name, silotwin::Version());
     return silotwin::kExitBadInput;
   };
 }
@@ -57,8 +60,9 @@ int main(int argc, char** argv) {
   logger->set_pattern("%^silotwin: %v%$");
   spdlog::set_default_logger(logger);
 
-  CLI::App app{"silotwin: silo-discharge experiments from video, their DEM twin, calibration and "
-               "reports"};
+  CLI::App app{
+      "silotwin: silo-discharge experiments from video, their DEM twin, calibration and "
+      "reports"};
   app.name("silotwin");
   app.set_version_flag("--version", silotwin::VersionDetail());
   bool quiet = false;

@@ -1,1 +1,111 @@
+// Inputs the tracker must survive: empty, corrupt, truncated, one-frame and wrong-geometry videos,
+// and image sequences (16-bit PNG).
+#include <fstream>
+
 #include <gtest/gtest.h>
+
+#include "silotwin/core/error.hpp"
+#include "silotwin/vision/video_source.hpp"
+#include "vision_fixture.hpp"
+
+namespace silotwin::vision {
+namespace {
+
+class TrackInputs : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = testing::ScratchDir("inputs"); }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::filesystem::path dir_;
+};
+
+TEST_F(TrackInputs, EmptyFileIsAnInputErrorNamingIt) {
+  const auto path = dir_ / "empty.mkv";
+  std::ofstream(path).close();
+  try {
+    TrackVideo(path, testing::TestExperiment());
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("empty.mkv"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(TrackInputs, GarbageFileIsAnInputError) {
+  const auto path = dir_ / "garbage.mp4";
+  std::ofstream(path) << std::string(5000, 'x');
+  EXPECT_THROW(TrackVideo(path, testing::TestExperiment()), InputError);
+}
+
+TEST_F(TrackInputs, TruncatedVideoIsTrackedUpToTheDamage) {
+  const Experiment e = testing::TestExperiment();
+  RenderSettings s = testing::SmallCamera();
+  const auto path = dir_ / "full.avi";
+  const silotwin::Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, path);
+  const auto size = std::filesystem::file_size(path);
+  std::filesystem::resize_file(path, size * 6 / 10);  // cut the file at 60 %
+  const TrackResult tr = TrackVideo(path, e);
+  ASSERT_FALSE(tr.damage.empty()) << "the cut was not reported";
+  EXPECT_NE(tr.damage.find("frame"), std::string::npos) << tr.damage;
+  EXPECT_LT(tr.frames.size(), truth.rows());
+  EXPECT_GT(tr.frames.size(), truth.rows() / 3);
+  // what was tracked is right
+  const auto& yt = truth.at("piston_y_px").values;
+  for (const auto& f : tr.frames)
+    EXPECT_NEAR(f.piston_y_px, yt[static_cast<std::size_t>(f.frame)], 0.5) << "frame " << f.frame;
+}
+
+TEST_F(TrackInputs, OneFrameVideoTracksThePistonButRefusesAFlowRate) {
+  const Experiment e = testing::TestExperiment();
+  RenderSettings s = testing::SmallCamera();
+  s.duration_s = 0.04;  // one frame at 25 fps
+  const auto path = dir_ / "one.mkv";
+  const silotwin::Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, path);
+  ASSERT_EQ(truth.rows(), 1u);
+  const TrackResult tr = TrackVideo(path, e);
+  ASSERT_EQ(tr.frames.size(), 1u);
+  EXPECT_NEAR(tr.frames[0].piston_y_px, truth.at("piston_y_px").values[0], 0.2);
+  EXPECT_THROW(MakeMeasurementRun(tr, e, "one"), InputError);
+}
+
+TEST_F(TrackInputs, WrongScaleInTheExperimentFileIsAnErrorNamingTheKeys) {
+  const Experiment e = testing::TestExperiment();
+  RenderSettings s = testing::SmallCamera();
+  s.duration_s = 0.2;
+  const auto path = dir_ / "scale.mkv";
+  RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, path);
+  // The file claims 0.30 mm/px: the tube would be 133 px wide, the video shows 89 px.
+  const Experiment wrong = ParseExperiment(
+      testing::ExperimentText(false, 0.0, "mm_per_px = 0.30\nbase_y_px = 490.0\n"), "wrong.toml");
+  try {
+    TrackVideo(path, wrong);
+    FAIL() << "no error";
+  } catch (const InputError& err) {
+    const std::string m = err.what();
+    EXPECT_NE(m.find("mm_per_px"), std::string::npos) << m;
+    EXPECT_NE(m.find("diameter_mm"), std::string::npos) << m;
+  }
+}
+
+TEST_F(TrackInputs, SixteenBitImageSequenceMatchesTheTruth) {
+  const Experiment e = testing::TestExperiment();
+  RenderSettings s = testing::SmallCamera();
+  s.codec = Codec::kPng16;
+  s.noise_sigma = 1;
+  const auto folder = dir_ / "sequence";
+  const silotwin::Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, folder);
+  auto source = VideoSource::Open(folder, 25.0);
+  EXPECT_EQ(source->max_value(), 65535);
+  EXPECT_EQ(source->announced_frames(), static_cast<int>(truth.rows()));
+  const silotwin::Run run = MakeMeasurementRun(TrackVideo(folder, e), e, "sequence");
+  const auto a = testing::Compare(run, truth);
+  SCOPED_TRACE(testing::Describe(a));
+  EXPECT_LE(a.rms_px, 0.075);
+  EXPECT_LE(a.q_rel_rms, 0.01);
+}
+
+TEST_F(TrackInputs, FolderWithoutImagesIsAnInputError) {
+  std::filesystem::create_directories(dir_ / "nothing");
+  EXPECT_THROW(VideoSource::Open(dir_ / "nothing", 25.0), InputError);
+}
+
+}  // namespace
+}  // namespace silotwin::vision

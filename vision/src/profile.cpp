@@ -147,30 +147,49 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   };
   const double span = ref_last - ref_first;
 
-  // 1) integer search: best normalised cross-correlation near the prediction.
-  double best_d = predicted_shift, best_score = -2, best_gain = 1, best_offset = 0;
-  for (int s = -params.search_radius; s <= params.search_radius; ++s) {
-    const double d = predicted_shift + s;  // keeps the prediction's sub-pixel part
+  double best_d = predicted_shift, best_gain = 1, best_offset = 0;
+  if (params.search_radius > 0) {
+    // 1) integer search: best normalised cross-correlation near the prediction.
+    double best_score = -2;
+    for (int s = -params.search_radius; s <= params.search_radius; ++s) {
+      const double d = predicted_shift + s;  // keeps the prediction's sub-pixel part
+      int k0, k1;
+      rows_for(d, k0, k1);
+      if (k1 - k0 < 0.8 * span) continue;
+      double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+      int m = 0;
+      for (int k = k0; k <= k1; ++k) {
+        const double y = cur(k), x = reference.value(current_origin + k - d);
+        if (!std::isfinite(y)) continue;
+        sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
+      }
+      if (m < 4) continue;
+      const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
+      const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
+      if (score > best_score) {
+        best_score = score, best_d = d;
+        best_gain = vx > 0 ? cov / vx : 1.0;
+        best_offset = (sy - best_gain * sx) / m;
+      }
+    }
+
+    if (best_score <= -2) return std::nullopt;
+  } else {
+    // No search: gain and offset from a straight-line fit at the prediction.
     int k0, k1;
-    rows_for(d, k0, k1);
-    if (k1 - k0 < 0.8 * span) continue;
-    double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    rows_for(predicted_shift, k0, k1);
+    double sx = 0, sy = 0, sxx = 0, sxy = 0;
     int m = 0;
     for (int k = k0; k <= k1; ++k) {
-      const double y = cur(k), x = reference.value(current_origin + k - d);
+      const double y = cur(k), x = reference.value(current_origin + k - predicted_shift);
       if (!std::isfinite(y)) continue;
-      sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
+      sx += x, sy += y, sxx += x * x, sxy += x * y, ++m;
     }
-    if (m < 4) continue;
-    const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
-    const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
-    if (score > best_score) {
-      best_score = score, best_d = d;
-      best_gain = vx > 0 ? cov / vx : 1.0;
-      best_offset = (sy - best_gain * sx) / m;
-    }
+    if (m < 4) return std::nullopt;
+    const double vx = sxx - sx * sx / m;
+    best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
+    best_offset = (sy - best_gain * sx) / m;
   }
-  if (best_score <= -2) return std::nullopt;
 
   // 2) Gauss-Newton on (d, a, b) with Tukey reweighting (IRLS).
   Registration r;

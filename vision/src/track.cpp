@@ -340,7 +340,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   std::vector<StoredProfile> piston_profiles, base_profiles;
   std::vector<std::optional<Registration>> piston_regs, base_regs;
   std::vector<TrackedFrame> frames;
-  double last_shift = 0, prev_shift = 0;
+  double last_shift = 0, prev_shift = 0, prev_velocity = 0, typical_residual = 1e-3;
   int good = 0;
   auto track_frame = [&](const Frame& f) {
     const double predicted = good >= 2 ? 2 * last_shift - prev_shift : last_shift;
@@ -348,8 +348,23 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + search + 1;
     StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
                      static_cast<double>(std::max(0, r0))};
-    auto reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
-                        predicted, opt.registration);
+    // With a motion history the constant-velocity prediction is within a fraction of a row: refine
+    // from it directly (a clamp's strong edges cannot capture a search); search only if that fails.
+    std::optional<Registration> reg;
+    const bool steady = good >= 3 && std::abs((last_shift - prev_shift) - prev_velocity) < 0.3;
+    if (steady && opt.direct_refinement) {
+      RegistrationParams direct = opt.registration;
+      direct.search_radius = 0;
+      reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin, predicted,
+                     direct);
+      // a wrong local minimum fits worse than the recent frames did
+      if (reg && (reg->inlier_fraction < 0.5 || std::abs(reg->shift - predicted) > 3 ||
+                  reg->residual_rms > 3 * typical_residual))
+        reg.reset();
+    }
+    if (!reg)
+      reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin, predicted,
+                     opt.registration);
     StoredProfile bp;
     std::optional<Registration> breg;
     if (base_in_view && opt.track_base) {
@@ -360,6 +375,10 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
                       opt.registration);
     }
     if (reg) {
+      typical_residual = good == 0
+                             ? std::max(reg->residual_rms, 1e-3)
+                             : 0.8 * typical_residual + 0.2 * std::max(reg->residual_rms, 1e-3);
+      prev_velocity = last_shift - prev_shift;
       prev_shift = good >= 1 ? last_shift : reg->shift;
       last_shift = reg->shift;
       ++good;
@@ -422,7 +441,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                         std::vector<std::optional<Registration>>& regs) {
     RegistrationParams p = opt.registration;
-    p.search_radius = 1;
+    p.search_radius = 0;  // from the previous pass's shift
     for (std::size_t i = 0; i < ps.size(); ++i)
       if (regs[i])
         regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);

@@ -1,0 +1,82 @@
+// silotwin track VIDEO... --experiment experiment.toml -o RUN.h5 [--csv RUN.csv]: the piston in
+// each video -> h(t), Q(t) (one measurement run per video), plus their average as Q against h when
+// several videos are given.
+#include <memory>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+#include "silotwin/core/error.hpp"
+#include "silotwin/core/experiment.hpp"
+#include "silotwin/core/timeseries.hpp"
+#include "silotwin/vision/flow_rate.hpp"
+#include "silotwin/vision/track.hpp"
+
+namespace silotwin::cli {
+
+namespace {
+struct TrackArgs {
+  std::vector<std::string> videos;
+  std::string experiment, output, csv;
+  double h_step_mm = 1.0;
+  std::optional<double> piston_y_px;
+  int max_frames = 0;
+};
+}  // namespace
+
+CommandRunner SetupTrack(CLI::App& cmd) {
+  auto a = std::make_shared<TrackArgs>();
+  cmd.add_option("videos", a->videos, "video files (mp4/avi/mkv) or folders of numbered PNG/TIFF")
+      ->required();
+  cmd.add_option("-e,--experiment", a->experiment, "experiment file (experiment.toml)")->required();
+  cmd.add_option("-o,--output", a->output, "time-series HDF5 file to write")->required();
+  cmd.add_option("--csv", a->csv, "also write the (first) measurement run as CSV");
+  cmd.add_option("--h-step-mm", a->h_step_mm, "h grid step of the average of several videos")
+      ->check(CLI::PositiveNumber);
+  cmd.add_option("--piston-y-px", a->piston_y_px,
+                 "approximate row of the piston's bottom face in frame 0 (if detection fails)");
+  cmd.add_option("--max-frames", a->max_frames, "track at most this many frames per video");
+  cmd.footer(
+      "Examples:\n"
+      "  silotwin track run1.mp4 --experiment experiment.toml -o run1.h5 --csv run1.csv\n"
+      "  silotwin track rep*.mkv --experiment experiment.toml -o condition.h5\n"
+      "Without [camera] mm_per_px/base_y_px the scale is inferred from the tube's inner diameter "
+      "and the piston height, h = 0 from the base plate; the log states the calibration and its "
+      "uncertainty. A truncated video is tracked up to the damage (a warning names the frame). "
+      "Columns: frame, t_s, piston_y_px, piston_y_err_px, base_shift_px, h_mm, Q_per_s, "
+      "Q_err_per_s, Q_half_window, quality, flags (legend in the run's info). Several videos add a "
+      "run 'average' (h_mm, Q_per_s, Q_std_per_s, Q_sem_per_s, n_repeats).");
+  return [a]() {
+    const Experiment e = LoadExperiment(a->experiment);
+    std::vector<Run> runs;
+    for (const std::string& v : a->videos) {
+      vision::TrackOptions opt;
+      opt.piston_y_hint_px = a->piston_y_px;
+      opt.max_frames = a->max_frames;
+      const vision::TrackResult tr = vision::TrackVideo(v, e, opt);
+      if (!tr.damage.empty()) spdlog::warn("{}", tr.damage);
+      std::string name = std::filesystem::path(v).stem().string();
+      for (const Run& r : runs)
+        if (r.name == name) name += fmt::format("_{}", runs.size());
+      Run run = vision::MakeMeasurementRun(tr, e, name);
+      run.stamp(Provenance::Current());
+      spdlog::info("{}: {} frames ({} timestamps); {}", v, run.rows(), tr.timestamps_from,
+                   tr.calibration.Summary());
+      spdlog::info("{}: start at frame {:g}, end at frame {:g}; h noise {:.4f} mm", v,
+                   run.numbers["start_frame"], run.numbers["end_frame"], run.numbers["h_noise_mm"]);
+      runs.push_back(std::move(run));
+    }
+    if (runs.size() >= 2) {
+      Run avg = vision::AverageRepeats(runs, a->h_step_mm, "average");
+      avg.stamp(Provenance::Current());
+      runs.push_back(std::move(avg));
+    }
+    WriteRuns(a->output, runs);
+    if (!a->csv.empty()) WriteCsv(a->csv, runs.front());
+    spdlog::info("wrote {} run(s) to {}", runs.size(), a->output);
+    return kExitOk;
+  };
+}
+
+}  // namespace silotwin::cli
