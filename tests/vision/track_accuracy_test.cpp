@@ -3,8 +3,9 @@
 //
 // The bounds are what this tracker reaches now with a margin of about 1.5x, NOT the issue's bars
 // (0.02 px clean, 0.06 px noise + H.264, 0.1 px other effects): the clean and blur cases are
-// still above 0.02 px (see bench/README.md, "Vision"). Cases the tracker fails (clamp, strong
-// motion blur) are not listed here as passing; they are reported as open.
+// still above 0.02 px (see bench/README.md, "Vision"). Cases the tracker fails (strong
+// motion blur) are not listed here as passing; they are reported as open. Shake is listed with
+// its present, looser Q bound.
 #include <cstdlib>
 #include <functional>
 
@@ -24,6 +25,7 @@ struct Case {
   std::function<void(RenderSettings&)> effect;
   const char* extension;
   double rms_bound_px, max_bound_px;
+  double q_bound = 0.01;  // relative RMS of Q over the steady frames; issue 7's bar is 1 %
 };
 
 Accuracy RunCase(const Case& c, bool check_h_to_base = true) {
@@ -57,15 +59,13 @@ TEST_P(TrackEffect, PistonRowAndFlowRateMatchTheTruth) {
   EXPECT_LE(a.max_px, c.max_bound_px) << c.name << ": frame " << a.worst_frame;
   EXPECT_GT(a.steady_frames, 60);
   // Q within 1 % RMS of the exact -(rho_b/m) A_s dh/dt over the steady flow: the bar of issue 7.
-  EXPECT_LE(a.q_rel_rms, 0.01) << c.name;
+  EXPECT_LE(a.q_rel_rms, c.q_bound) << c.name;
 }
 
 const Case kCases[] = {
     {"clean", [](RenderSettings&) {}, ".mkv", 0.075, 0.15},
-    // max 0.5: the first moving frame (11) is off by 0.48 px with noise + H.264 -- open issue,
-    // reported; every other frame is within 0.18 px.
     {"noise_h264", [](RenderSettings& s) { s.noise_sigma = 8, s.codec = Codec::kH264; }, ".mp4",
-     0.06, 0.5},
+     0.06, 0.18},
     {"mjpeg", [](RenderSettings& s) { s.noise_sigma = 2, s.codec = Codec::kMjpeg; }, ".avi", 0.07,
      0.15},
     {"flicker", [](RenderSettings& s) { s.flicker = 0.1; }, ".mkv", 0.075, 0.15},
@@ -74,6 +74,12 @@ const Case kCases[] = {
     {"distortion", [](RenderSettings& s) { s.k1 = -0.03; }, ".mkv", 0.14, 0.28},
     {"streaks", [](RenderSettings& s) { s.streaks = 2; }, ".mkv", 0.065, 0.14},
     {"clinging_grains", [](RenderSettings& s) { s.clinging_grains = 12; }, ".mkv", 0.065, 0.17},
+    // A clamp bar (12 mm) crossing the piston's path: measured 0.069 px RMS, max 0.31 px where
+    // the bottom face passes behind it, Q 0.95 % RMS (1.2 % bound: margin for other builds).
+    {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.1, 0.45, 0.012},
+    // Shake (0.7 px both axes): piston rows are right (0.09 px RMS) but the base registration
+    // that should take the shake out of h is not good enough yet: Q 1.8 % RMS -- open, reported.
+    {"shake", [](RenderSettings& s) { s.shake_px = 0.7; }, ".mkv", 0.13, 0.8, 0.025},
 };
 
 INSTANTIATE_TEST_SUITE_P(Effects, TrackEffect, ::testing::ValuesIn(kCases),

@@ -151,8 +151,10 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   if (params.search_radius > 0) {
     // 1) integer search: best normalised cross-correlation near the prediction.
     double best_score = -2;
-    for (int s = -params.search_radius; s <= params.search_radius; ++s) {
-      const double d = predicted_shift + s;  // keeps the prediction's sub-pixel part
+    // quarter-row steps: the Gauss-Newton start is then within 1/8 row, inside the robust
+    // weights' reach even for a sharp face
+    for (int s = -4 * params.search_radius; s <= 4 * params.search_radius; ++s) {
+      const double d = predicted_shift + 0.25 * s;
       int k0, k1;
       rows_for(d, k0, k1);
       if (k1 - k0 < 0.8 * span) continue;
@@ -175,20 +177,30 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
 
     if (best_score <= -2) return std::nullopt;
   } else {
-    // No search: gain and offset from a straight-line fit at the prediction.
+    // No search: gain and offset from a straight-line fit at the prediction, refitted on the 70 %
+    // best-fitting rows so that an occluder cannot skew the start.
     int k0, k1;
     rows_for(predicted_shift, k0, k1);
-    double sx = 0, sy = 0, sxx = 0, sxy = 0;
-    int m = 0;
+    std::vector<std::pair<double, double>> xy;
     for (int k = k0; k <= k1; ++k) {
       const double y = cur(k), x = reference.value(current_origin + k - predicted_shift);
-      if (!std::isfinite(y)) continue;
-      sx += x, sy += y, sxx += x * x, sxy += x * y, ++m;
+      if (std::isfinite(y)) xy.emplace_back(x, y);
     }
-    if (m < 4) return std::nullopt;
-    const double vx = sxx - sx * sx / m;
-    best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
-    best_offset = (sy - best_gain * sx) / m;
+    if (xy.size() < 6) return std::nullopt;
+    for (int round = 0; round < 2; ++round) {
+      double sx = 0, sy = 0, sxx = 0, sxy = 0;
+      for (auto [x, y] : xy) sx += x, sy += y, sxx += x * x, sxy += x * y;
+      const double m = static_cast<double>(xy.size());
+      const double vx = sxx - sx * sx / m;
+      best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
+      best_offset = (sy - best_gain * sx) / m;
+      if (round == 1) break;
+      std::sort(xy.begin(), xy.end(), [&](const auto& a, const auto& b) {
+        return std::abs(a.second - best_gain * a.first - best_offset) <
+               std::abs(b.second - best_gain * b.first - best_offset);
+      });
+      xy.resize(std::max<std::size_t>(6, xy.size() * 7 / 10));
+    }
   }
 
   // 2) Gauss-Newton on (d, a, b) with Tukey reweighting (IRLS).

@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
+#include <opencv2/core.hpp>
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/progress.hpp"
@@ -348,23 +349,23 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + search + 1;
     StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
                      static_cast<double>(std::max(0, r0))};
-    // With a motion history the constant-velocity prediction is within a fraction of a row: refine
-    // from it directly (a clamp's strong edges cannot capture a search); search only if that fails.
-    std::optional<Registration> reg;
-    const bool steady = good >= 3 && std::abs((last_shift - prev_shift) - prev_velocity) < 0.3;
-    if (steady && opt.direct_refinement) {
+    // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
+    // strong edges cannot capture it) and a search around the prediction (recovers from sudden
+    // starts); the one whose rows fit better wins.
+    auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
+                               predicted, opt.registration);
+    std::optional<Registration> reg = search_reg;
+    if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
       direct.search_radius = 0;
-      reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin, predicted,
-                     direct);
-      // a wrong local minimum fits worse than the recent frames did
-      if (reg && (reg->inlier_fraction < 0.5 || std::abs(reg->shift - predicted) > 3 ||
-                  reg->residual_rms > 3 * typical_residual))
-        reg.reset();
+      auto direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
+                                 sp.origin, predicted, direct);
+      auto misfit = [](const Registration& r) {
+        return r.residual_rms / std::max(r.inlier_fraction, 0.1);
+      };
+      if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
+        reg = direct_reg;
     }
-    if (!reg)
-      reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin, predicted,
-                     opt.registration);
     StoredProfile bp;
     std::optional<Registration> breg;
     if (base_in_view && opt.track_base) {
@@ -446,12 +447,68 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       if (regs[i])
         regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
   };
+  // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
+  // minimum at a sudden start or behind an occluder) is registered again from that prediction.
+  // `reach` neighbours each side; `gross`: only frames more than a row off (runs of bad frames
+  // behind an occluder need the wide fit, single slips the close one).
+  auto repair_pass = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
+                         std::vector<std::optional<Registration>>& regs, int reach,
+                         double threshold, double misfit_allowance) {
+    RegistrationParams p = opt.registration;
+    p.search_radius = 0;
+    auto misfit = [](const Registration& r) {
+      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
+    };
+    const int n = static_cast<int>(regs.size());
+    for (int i = 0; i < n; ++i) {
+      if (!regs[static_cast<std::size_t>(i)]) continue;
+      // robust quadratic through the neighbours i-6..i+6 (i excluded): fit, drop those more than
+      // half a row off, fit again
+      std::vector<std::pair<double, double>> pts;
+      for (int k = std::max(0, i - reach); k <= std::min(n - 1, i + reach); ++k)
+        if (k != i && regs[static_cast<std::size_t>(k)])
+          pts.emplace_back(k - i, regs[static_cast<std::size_t>(k)]->shift);
+      if (static_cast<int>(pts.size()) < std::min(2 * reach, 6)) continue;
+      double pred = 0;
+      for (int round = 0; round < 3; ++round) {
+        cv::Matx33d A = cv::Matx33d::zeros();
+        cv::Vec3d b(0, 0, 0);
+        for (auto [x, y] : pts) {
+          const cv::Vec3d f(1, x, x * x);
+          A += f * f.t();
+          b += f * y;
+        }
+        cv::Vec3d c;
+        if (!cv::solve(A, b, c, cv::DECOMP_SVD)) break;
+        pred = c[0];
+        std::vector<std::pair<double, double>> kept;
+        for (auto [x, y] : pts)
+          if (std::abs(y - (c[0] + c[1] * x + c[2] * x * x)) < 0.5) kept.emplace_back(x, y);
+        if (kept.size() < 4 || kept.size() == pts.size()) break;
+        pts = kept;
+      }
+      auto& cur = regs[static_cast<std::size_t>(i)];
+      const auto& prof = ps[static_cast<std::size_t>(i)];
+      if (std::abs(cur->shift - pred) < threshold) continue;
+      auto again = Register(ref, w.first, w.last, prof.values, prof.origin, pred, p);
+      if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
+          misfit(*again) < misfit_allowance * misfit(*cur))
+        cur = again;
+    }
+  };
+  auto repair_outliers = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
+                             std::vector<std::optional<Registration>>& regs) {
+    repair_pass(ref, w, ps, regs, 6, 1.0, 1.0);
+    repair_pass(ref, w, ps, regs, 2, 0.3, 1.5);
+  };
+  repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
     auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
                                   &ref_samples, &ref_origin);
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
     reregister(piston_ref, piston_win, piston_profiles, piston_regs);
+    repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
     // Faces on the stacked reference (bins of kSpacing rows: centroid in bin units).
     auto face = [&](double at, double& sigma) {
       const double pos = EdgeMidCrossing(ref_samples, ref_origin, kSpacing, at);

@@ -1,0 +1,4 @@
+# Run time against error of the piston trackers, with decoding alone as the physical limit.
+add_executable(vision_track_benchmark track_benchmark.cpp)
+target_link_libraries(vision_track_benchmark PRIVATE silotwin_vision silotwin_flags)
+set_target_properties(vision_track_benchmark PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
