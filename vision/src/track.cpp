@@ -449,11 +449,13 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   };
   // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
   // minimum at a sudden start or behind an occluder) is registered again from that prediction.
-  // `reach` neighbours each side; `gross`: only frames more than a row off (runs of bad frames
-  // behind an occluder need the wide fit, single slips the close one).
+  // `reach` neighbours each side; frames more than `threshold` rows off the robust quadratic
+  // through them, and fitting worse than below_quality, are registered again from it. Runs of
+  // bad frames behind an occluder need the wide fit (only for partly hidden frames: a quadratic
+  // cannot follow the abrupt stop), single slips the close one.
   auto repair_pass = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                          std::vector<std::optional<Registration>>& regs, int reach,
-                         double threshold, double misfit_allowance) {
+                         double threshold, double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
     auto misfit = [](const Registration& r) {
@@ -462,6 +464,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     const int n = static_cast<int>(regs.size());
     for (int i = 0; i < n; ++i) {
       if (!regs[static_cast<std::size_t>(i)]) continue;
+      // only partly hidden frames (below_quality) may be far off
+      if (regs[static_cast<std::size_t>(i)]->inlier_fraction >= below_quality) continue;
       // robust quadratic through the neighbours i-6..i+6 (i excluded): fit, drop those more than
       // half a row off, fit again
       std::vector<std::pair<double, double>> pts;
@@ -498,8 +502,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   };
   auto repair_outliers = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                              std::vector<std::optional<Registration>>& regs) {
-    repair_pass(ref, w, ps, regs, 6, 1.0, 1.0);
-    repair_pass(ref, w, ps, regs, 2, 0.3, 1.5);
+    repair_pass(ref, w, ps, regs, 6, 1.0, 1.0, 0.95);
+    repair_pass(ref, w, ps, regs, 2, 0.3, 1.5, 2.0);
   };
   repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
