@@ -13,7 +13,8 @@
 //    h.
 // 3. Refinement: a super-resolved reference (quarter-pixel bins) is stacked from every frame at its
 //    first-pass shift, and every stored profile is registered again (no decoding): this removes
-//    the reference's noise and the interpolation bias of a pixel-sampled reference.
+//    the reference's noise and the interpolation bias of a pixel-sampled reference. Frames far
+//    from a robust quadratic through their neighbours are registered again from it.
 // Decoding runs in its own thread, so on two cores the tracker keeps up with the decoder.
 #pragma once
 
