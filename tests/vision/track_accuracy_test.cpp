@@ -28,7 +28,7 @@ struct Case {
   double q_bound = 0.01;  // relative RMS of Q over the steady frames; issue 7's bar is 1 %
 };
 
-Accuracy RunCase(const Case& c, bool check_h_to_base = true) {
+Accuracy RunCase(const Case& c) {
   RenderSettings s = testing::SmallCamera();
   c.effect(s);
   std::string camera_extra;
@@ -44,9 +44,7 @@ Accuracy RunCase(const Case& c, bool check_h_to_base = true) {
     WriteCsv(std::string(c.name) + "_truth.csv", truth);
   }
   std::filesystem::remove_all(dir);
-  const Accuracy a = Compare(run, truth);
-  (void)check_h_to_base;
-  return a;
+  return Compare(run, truth);
 }
 
 class TrackEffect : public ::testing::TestWithParam<Case> {};

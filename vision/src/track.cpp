@@ -275,7 +275,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
         e.silo.diameter_mm));
   cal.axis_x_px = e.camera.axis_x_px ? *e.camera.axis_x_px : walls.axis_x;
   const double width_px = walls.bands > 0 ? walls.width_px : expected_width;
-  double mmpp = e.camera.mm_per_px ? *e.camera.mm_per_px : cal.scale_from_diameter;
+  const double mmpp = e.camera.mm_per_px ? *e.camera.mm_per_px : cal.scale_from_diameter;
 
   const int half_band = std::max(2, static_cast<int>(0.5 * opt.band_fraction * width_px));
   const ProfileSampler sampler(camera, cal.axis_x_px, half_band, 0, size.height);
@@ -565,7 +565,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     cal.base_y_px = EdgeCentroid(axial, c - 3, c + 4, noise, &cal.base_y_sigma_px);
     cal.base_source = "inferred";
   }
-  mmpp = cal.mm_per_px;
 
   for (std::size_t i = 0; i < frames.size(); ++i) {
     TrackedFrame& f = frames[i];
@@ -581,7 +580,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   }
   result.frames = std::move(frames);
   result.wall_seconds = Seconds(Clock::now() - wall_start);
-  (void)mmpp;
   return result;
 }
 

@@ -37,7 +37,7 @@ struct TrackOptions {
   std::optional<double> piston_y_hint_px;  // approximate bottom-face row in frame 0
   bool track_base = true;                  // register the base each frame (shake)
   int refine_passes = 2;
-  bool direct_refinement = true;  // first pass: refine from the prediction without a search
+  bool direct_refinement = true;  // also try Gauss-Newton straight from the prediction
   bool pipelined = true;          // decode in a second thread
   int max_frames = 0;             // 0: all
   FlowOptions flow;
