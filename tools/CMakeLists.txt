@@ -6,3 +6,5 @@ add_subdirectory(report)  # silotwin_report and its plotly.js asset
 target_sources(silotwin PRIVATE check.cpp simulate.cpp calibrate.cpp fit.cpp report.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_twin silotwin_calibration silotwin_calibration_twin
                       silotwin_report nlohmann_json::nlohmann_json)
+target_sources(silotwin PRIVATE track.cpp render.cpp)
+target_link_libraries(silotwin PRIVATE silotwin_vision)

@@ -15,5 +15,7 @@ CommandRunner SetupCalibrate(CLI::App& cmd);
 CommandRunner SetupFit(CLI::App& cmd);
 CommandRunner SetupSimulate(CLI::App& cmd);
 CommandRunner SetupReport(CLI::App& cmd);
+CommandRunner SetupTrack(CLI::App& cmd);
+CommandRunner SetupRender(CLI::App& cmd);
 
 }  // namespace silotwin::cli

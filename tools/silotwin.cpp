@@ -29,7 +29,8 @@ struct Subcommand {
 const Subcommand kSubcommands[] = {
     {"check", "validate experiment and scene files and print what follows from them",
      silotwin::cli::SetupCheck},
-    {"track", "track the piston in videos: h(t) and Q(t) into the time-series format", nullptr},
+    {"track", "track the piston in videos: h(t) and Q(t) into the time-series format",
+     silotwin::cli::SetupTrack},
     {"simulate", "replay an experiment in the DEM engine (scene file -> time series)",
      silotwin::cli::SetupSimulate},
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres",
@@ -37,7 +38,8 @@ const Subcommand kSubcommands[] = {
     {"fit", "fit Beverloo or the dissipation master curve to runs", silotwin::cli::SetupFit},
     {"report", "write the HTML report: experiment and simulation side by side",
      silotwin::cli::SetupReport},
-    {"render", "render synthetic experiment videos with exact ground truth", nullptr},
+    {"render", "render synthetic experiment videos with exact ground truth",
+     silotwin::cli::SetupRender},
 };
 
 CommandRunner NotBuilt(CLI::App& cmd) {
