@@ -22,7 +22,7 @@ using silotwin::cli::CommandRunner;
 struct Subcommand {
   const char* name;
   const char* summary;
-  CommandRunner (*setup)(CLI::App&);  // nullptr: not built in this version
+  CommandRunner (*setup)(CLI::App&);
 };
 
 // Every subcommand, in the order `--help` lists them.
@@ -41,19 +41,6 @@ const Subcommand kSubcommands[] = {
     {"render", "render synthetic experiment videos with exact ground truth",
      silotwin::cli::SetupRender},
 };
-
-CommandRunner NotBuilt(CLI::App& cmd) {
-  cmd.prefix_command();  // accept (and ignore) whatever follows, then say it is not built
-  cmd.footer("This subcommand is not built in this version of silotwin.");
-  const std::string name = cmd.get_name();
-  return [name]() {
-    spdlog::error(
-        "'{}' is not built in this version of silotwin ({}); see the README for what "
-        "is available",
-        name, silotwin::Version());
-    return silotwin::kExitBadInput;
-  };
-}
 
 }  // namespace
 
@@ -80,8 +67,8 @@ int main(int argc, char** argv) {
   std::vector<std::pair<CLI::App*, CommandRunner>> runners;
   for (const auto& sub : kSubcommands) {
     CLI::App* cmd = app.add_subcommand(sub.name, sub.summary);
-    if (sub.setup) cmd->fallthrough();  // --quiet may follow the subcommand
-    runners.emplace_back(cmd, sub.setup ? sub.setup(*cmd) : NotBuilt(*cmd));
+    cmd->fallthrough();  // --quiet may follow the subcommand
+    runners.emplace_back(cmd, sub.setup(*cmd));
   }
 
   try {

@@ -93,12 +93,6 @@ TEST(Cli, CheckNamesTheKeyOfEachBadFile) {
   EXPECT_NE(r.output.find("valid experiment file"), std::string::npos);
 }
 
-TEST(Cli, UnbuiltSubcommandSaysSoAndExits2) {
-  const auto r = RunCli("calibrate --measured a.h5");
-  if (r.output.find("not built") == std::string::npos) GTEST_SKIP() << "calibrate is built";
-  EXPECT_EQ(r.status, 2);
-}
-
 TEST(Cli, QuietSuppressesInformation) {
   const auto r = RunCli("--quiet check /nonexistent.toml");
   EXPECT_EQ(r.status, 2);
