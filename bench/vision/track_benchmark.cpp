@@ -144,8 +144,8 @@ int main(int argc, char** argv) {
       s.size = sz.size;
       s.noise_sigma = n.sigma;
       s.codec = n.codec;
-      const auto video = dir / fmt::format("bench_{}x{}_{}{}", sz.size.width, sz.size.height,
-                                           n.sigma, n.ext);
+      const auto video =
+          dir / fmt::format("bench_{}x{}_{}{}", sz.size.width, sz.size.height, n.sigma, n.ext);
       const Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, video);
       const auto& yt = truth.at("piston_y_px").values;
       const double frames = static_cast<double>(truth.rows());

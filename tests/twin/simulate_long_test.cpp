@@ -19,9 +19,10 @@ namespace {
 //
 // DISABLED: run once on this machine (2026-12-13, 9 min wall on a loaded 2-core box), it gave
 // Q = 1376, 2636, 4064 /s for D = 5, 6, 7 mm in the 16 mm tube -> C = 0.47, k = 1.28: both just
-// below the published ranges. Likely causes, not yet separated: the 16 mm tube is only 2.3-3.2 D wide
-// (wall effects), and C uses the experiment's bulk density (phi = 0.59) instead of the packing's own
-// (looser near the walls). Re-enable with a wider tube or the measured packing fraction.
+// below the published ranges. Likely causes, not yet separated: the 16 mm tube is only 2.3-3.2 D
+// wide (wall effects), and C uses the experiment's bulk density (phi = 0.59) instead of the
+// packing's own (looser near the walls). Re-enable with a wider tube or the measured packing
+// fraction.
 TEST_F(SimulateTest, DISABLED_BeverlooLawOverThreeOrifices) {
   std::vector<double> D = {5.0, 6.0, 7.0}, q;
   double n_density = 0;
@@ -65,7 +66,8 @@ TEST_F(SimulateTest, DISABLED_BeverlooLawOverThreeOrifices) {
 // Forced: with the piston and an overweight the bottom pressure rises during the discharge, and Q
 // rises; a heavier overweight gives a larger rise.
 //
-// DISABLED: written but not yet run to completion on this machine (no CPU left before the deadline).
+// DISABLED: written but not yet run to completion on this machine (no CPU left before the
+// deadline).
 TEST_F(SimulateTest, DISABLED_ForcedDischargeRaisesPressureAndFlow) {
   std::vector<double> rise_p, rise_q;
   for (double overweight : {10.0, 40.0}) {
