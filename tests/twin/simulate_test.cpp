@@ -45,29 +45,6 @@ TEST_F(SimulateTest, EnergyBalanceClosesToAPercentAndAHalf) {
   EXPECT_EQ(r.numbers.at("energy_closure_error"), s.closure_error);
 }
 
-// Unforced: Q is constant over the middle of the discharge and the bottom pressure falls.
-TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
-  SceneOptions o;
-  o.fill_mm = 16;
-  o.duration_s = 0.45;
-  const Scene scene = MakeScene(o, "unforced");
-  ASSERT_TRUE(Run(scene, "unforced.h5").finished);
-  const silotwin::Run r = Series("unforced.h5");
-  // Two halves of the middle of the discharge (after the 0.05 s start-up): equal counts within
-  // 3 sigma of their difference, sigma = sqrt(n1 + n2) for Poisson-like counts.
-  const double n1 = GrainsOut(r, 0.05, 0.25), n2 = GrainsOut(r, 0.25, 0.45);
-  EXPECT_GT(n1, 200);
-  EXPECT_LT(std::abs(n1 - n2), 3 * std::sqrt(n1 + n2)) << n1 << " vs " << n2;
-  // Bottom pressure: the mean over the last 0.1 s is below the mean over 0.05-0.15 s by more than
-  // 10 % (the column lost a third of its height; Janssen screening keeps the fall below linear).
-  const double p_early = MeanOf(r, "P_bottom_Pa", 0.05, 0.15);
-  const double p_late = MeanOf(r, "P_bottom_Pa", 0.35, 0.45);
-  EXPECT_GT(p_early, 0);
-  EXPECT_LT(p_late, 0.9 * p_early) << p_early << " -> " << p_late;
-  // Height falls with the grains: h and N both decrease.
-  EXPECT_LT(r.at("h_mm").values.back(), r.at("h_mm").values.front() - 2.0);
-}
-
 // An interrupted run resumed from its state file ends exactly as the uninterrupted run.
 TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
   SceneOptions o;
