@@ -7,3 +7,9 @@ silotwin_add_tests(twin_long_tests
   SOURCES simulate_long_test.cpp
   LIBS silotwin_twin
   LABELS long)
+# Numerical stress tests (issue 8): step limit, overweights, friction and restitution extremes,
+# overlapping insertion; each runs stably within its energy bound or stops with the watchdog.
+silotwin_add_tests(stress_tests
+  SOURCES stress_test.cpp
+  LIBS silotwin_twin
+  LABELS stress)

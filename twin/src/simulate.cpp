@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <unordered_set>
 
@@ -370,10 +371,15 @@ class Simulation {
   void snapshot();
   bool stop_rule_met();
   void save_packing() const;
-  void save_resume() const;
+  // The full state (engine, bookkeeping, series so far) in the resume format, to `file`.
+  void save_resume(const std::filesystem::path& file) const;
+  void save_resume() const { save_resume(ResumeFileFor(o_.output)); }
   void load_resume();
   EnergyBalance balance() const;
-  void write_outputs(bool finished) const;
+  void write_outputs(const std::string& status) const;  // "finished", "interrupted", "watchdog"
+  // A watchdog (or the settle limit) stopped the run: keep what it had (the state at that moment in
+  // WatchdogFileFor(output), the series so far) and rethrow, saying where.
+  [[noreturn]] void stop_by_watchdog(const RunError& err);
   void step() {
     t_.engine.step();
     ++steps_this_run_;
@@ -724,9 +730,9 @@ EnergyBalance Simulation::balance() const {
   return e;
 }
 
-void Simulation::write_outputs(bool finished) const {
+void Simulation::write_outputs(const std::string& status) const {
   Run run = rec_.build(s_, b_.t_open_s > 0 ? since_open() : 0.0, balance());
-  run.info["status"] = finished ? "finished" : "interrupted";
+  run.info["status"] = status;
   run.info["stop_reason"] = stop_reason_;
   run.numbers["dt_s"] = dt_;
   run.numbers["parcels_at_opening"] = static_cast<double>(b_.parcels_at_open);
@@ -737,8 +743,8 @@ void Simulation::write_outputs(bool finished) const {
   if (o_.csv) WriteCsv(*o_.csv, run);
 }
 
-void Simulation::save_resume() const {
-  h5::H5File f = h5::H5File::Create(ResumeFileFor(o_.output));
+void Simulation::save_resume(const std::filesystem::path& file) const {
+  h5::H5File f = h5::H5File::Create(file);
   const h5::Group root = f.root();
   root.set_attr("silotwin_format", "simulate_resume");
   root.set_attr("scene_text", s_.source_text);
@@ -807,9 +813,13 @@ SimulateSummary Simulation::run() {
   else
     start_fresh();
   bool done = true;
-  if (done && b_.phase == Phase::kSettle) done = settle();
-  if (done && b_.phase == Phase::kPiston) done = settle_piston();
-  if (done && b_.phase == Phase::kDischarge) done = discharge();
+  try {
+    if (done && b_.phase == Phase::kSettle) done = settle();
+    if (done && b_.phase == Phase::kPiston) done = settle_piston();
+    if (done && b_.phase == Phase::kDischarge) done = discharge();
+  } catch (const RunError& err) {
+    stop_by_watchdog(err);
+  }
 
   SimulateSummary sum;
   sum.finished = done;
@@ -834,17 +844,38 @@ SimulateSummary Simulation::run() {
   sum.packing_reused = b_.packing_reused;
   sum.packing_file = packing_file();
   if (done) {
-    write_outputs(true);
+    write_outputs("finished");
     std::filesystem::remove(ResumeFileFor(o_.output));
   } else {
     save_resume();
-    write_outputs(false);
+    write_outputs("interrupted");
     sum.resume_file = ResumeFileFor(o_.output);
   }
   return sum;
 }
 
+void Simulation::stop_by_watchdog(const RunError& err) {
+  stop_reason_ = fmt::format("stopped: {}", err.what());
+  const std::filesystem::path state = WatchdogFileFor(o_.output);
+  std::string kept;
+  try {
+    save_resume(state);
+    kept = fmt::format("the state at that moment is in {}", state.string());
+    if (b_.t_open_s > 0 && !rec_.samples().empty()) {
+      write_outputs("watchdog");
+      kept += fmt::format(", the series so far in {}", o_.output.string());
+    }
+  } catch (const std::exception& save_error) {  // keep the cause; say why nothing more was kept
+    kept += fmt::format("{}saving failed: {}", kept.empty() ? "" : "; ", save_error.what());
+  }
+  throw RunError(fmt::format("{} ({})", err.what(), kept));
+}
+
 }  // namespace
+
+std::filesystem::path WatchdogFileFor(const std::filesystem::path& output) {
+  return std::filesystem::path(output.string() + ".watchdog");
+}
 
 std::filesystem::path ResumeFileFor(const std::filesystem::path& output) {
   return std::filesystem::path(output.string() + ".resume");

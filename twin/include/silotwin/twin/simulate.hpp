@@ -14,6 +14,8 @@
 // The energy balance (work of gravity and load = dissipation + change of kinetic and elastic energy
 // + kinetic energy carried out by removed grains) is computed from the opening on and reported.
 //
+// A DEM watchdog (non-finite state, overlap, speed, kinetic energy) stops the run with a RunError
+// that names the grain and where the state at that moment and the series so far were saved.
 // Interruption (the flag, e.g. set by SIGINT/SIGTERM) saves the full state to RUN.h5.resume and the
 // series so far to RUN.h5; `resume` continues bit-exactly from that state (same scene, same
 // threads).
@@ -69,5 +71,9 @@ std::string PackingKey(const Scene& scene, double dt_s);
 double SceneTimeStep(const Scene& scene);
 
 std::filesystem::path ResumeFileFor(const std::filesystem::path& output);
+// Where a run stopped by a DEM watchdog (a RunError) leaves its state at that moment, in the resume
+// file's format (engine state under /engine); the series so far, if the discharge had started, is
+// in the output with info status "watchdog".
+std::filesystem::path WatchdogFileFor(const std::filesystem::path& output);
 
 }  // namespace silotwin::twin
