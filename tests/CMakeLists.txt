@@ -26,3 +26,19 @@ foreach(module core cli dem twin vision calibration report)
     add_subdirectory(${module})
   endif()
 endforeach()
+
+# Every fuzz target's kept corpus, replayed through the target's own input function (tests/fuzz/;
+# the experiment corpus has its own replay in core/). Compiled without libFuzzer, the entry points
+# renamed so that the four targets link into one executable.
+silotwin_add_tests(fuzz_replay_tests
+  SOURCES fuzz/replay_test.cpp fuzz/fuzz_scene.cpp fuzz/fuzz_packing.cpp fuzz/fuzz_timeseries.cpp
+          fuzz/fuzz_video.cpp
+  LIBS silotwin_twin silotwin_vision spdlog::spdlog
+  LABELS fuzz)
+foreach(target scene packing timeseries video)
+  string(SUBSTRING ${target} 0 1 first)
+  string(TOUPPER ${first} first)
+  string(SUBSTRING ${target} 1 -1 rest)
+  set_source_files_properties(fuzz/fuzz_${target}.cpp PROPERTIES COMPILE_DEFINITIONS
+    "LLVMFuzzerTestOneInput=Fuzz${first}${rest};LLVMFuzzerInitialize=Fuzz${first}${rest}Initialize")
+endforeach()

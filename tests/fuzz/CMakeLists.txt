@@ -18,3 +18,5 @@ silotwin_add_fuzzer(fuzz_timeseries SOURCES fuzz_timeseries.cpp LIBS silotwin_co
 silotwin_add_fuzzer(fuzz_scene SOURCES fuzz_scene.cpp LIBS silotwin_twin)
 target_compile_definitions(fuzz_scene PRIVATE SILOTWIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 silotwin_add_fuzzer(fuzz_packing SOURCES fuzz_packing.cpp LIBS silotwin_dem)
+silotwin_add_fuzzer(fuzz_video SOURCES fuzz_video.cpp LIBS silotwin_vision spdlog::spdlog)
+target_compile_definitions(fuzz_video PRIVATE SILOTWIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

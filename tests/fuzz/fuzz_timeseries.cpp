@@ -107,11 +107,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       std::filesystem::temp_directory_path() / ("fuzz_ts_" + std::to_string(getpid()) + ".h5");
   Bytes in(data, size);
   {
-    auto file = silotwin::h5::H5File::Create(kFile);
-    const auto root = file.root();
+    // A plain H5Fcreate, not h5::H5File::Create: its atomic commit fsyncs, which would cap the
+    // fuzzer at ~20 inputs/s, and the writer is not what is fuzzed here.
+    const silotwin::h5::Handle file(
+        H5Fcreate(kFile.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    if (!file) return 0;
+    const silotwin::h5::Group root(
+        silotwin::h5::Handle(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose), "/");
     if (in.next() % 4) root.set_attr("silotwin_format", "timeseries");
     Build(in, root.id(), 0);
-    file.commit();
   }
   try {
     const auto runs = silotwin::ReadRuns(kFile);

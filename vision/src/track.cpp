@@ -119,6 +119,7 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
                                           double spacing, std::vector<double>* samples_out,
                                           double* origin_out) {
   const double lo = w.first - 3, hi = w.last + 3;
+  if (!(hi > lo)) return std::nullopt;
   const int bins = static_cast<int>(std::ceil((hi - lo) / spacing)) + 1;
   std::vector<double> sum(static_cast<std::size_t>(bins), 0.0), count(sum.size(), 0.0);
   for (std::size_t f = 0; f < profiles.size(); ++f) {
@@ -198,6 +199,10 @@ PistonFaces FindPiston(const std::vector<double>& p, double height_px, double to
         best = g[static_cast<std::size_t>(k)], at = k;
     return best;
   };
+  PistonFaces f;
+  // A piston under 2 rows or taller than the image (a scale inferred from a misfit of the walls)
+  // cannot be found; its row count must also fit an int before it bounds the search below.
+  if (!(height_px >= 2 && height_px < n)) return f;
   double best = 0;
   int best_top = -1, best_bottom = -1;
   const int h = static_cast<int>(std::lround(height_px));
@@ -207,9 +212,9 @@ PistonFaces FindPiston(const std::vector<double>& p, double height_px, double to
     int bottom = -1;
     const double score =
         g[static_cast<std::size_t>(top)] + peak(top + height_px, tolerance_px, bottom);
+    if (bottom <= top) continue;  // no edge at all where the bottom face should be
     if (score > best) best = score, best_top = top, best_bottom = bottom;
   }
-  PistonFaces f;
   if (best_top < 0) return f;
   const double noise = ProfileNoise(p, best_top + 4, best_bottom - 4);
   f.top = EdgeCentroid(p, best_top - 3, best_top + 4, noise, &f.top_sigma);
@@ -290,7 +295,9 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       e.camera.base_y_px ? static_cast<int>(*e.camera.base_y_px) - 2 : size.height;
   PistonFaces faces = FindPiston(axial, piston_px, e.camera.mm_per_px ? 1.5 : 0.06 * piston_px,
                                  row_limit, opt.piston_y_hint_px);
-  if (!std::isfinite(faces.top) || !std::isfinite(faces.bottom))
+  // Faces a few pixels apart or crossed (a piston of 1-2 px, or texture mistaken for faces) are no
+  // piston either: the registration window between them would be empty or reversed.
+  if (!std::isfinite(faces.top) || !std::isfinite(faces.bottom) || !(faces.bottom > faces.top + 2))
     throw InputError(
         fmt::format("{}: frame 0: no piston found on the tube axis (two faces {:.0f} "
                     "px apart, the [piston] height_mm at {:.4f} mm/px)",
