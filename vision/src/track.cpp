@@ -295,9 +295,10 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       e.camera.base_y_px ? static_cast<int>(*e.camera.base_y_px) - 2 : size.height;
   PistonFaces faces = FindPiston(axial, piston_px, e.camera.mm_per_px ? 1.5 : 0.06 * piston_px,
                                  row_limit, opt.piston_y_hint_px);
-  // Faces a few pixels apart or crossed (a piston of 1-2 px, or texture mistaken for faces) are no
-  // piston either: the registration window between them would be empty or reversed.
-  if (!std::isfinite(faces.top) || !std::isfinite(faces.bottom) || !(faces.bottom > faces.top + 2))
+  // Faces a few pixels apart, crossed or outside the image (a piston of 1-2 px, or texture whose
+  // edge centroid runs off) are no piston either: the windows between them would be empty,
+  // reversed or unbounded.
+  if (!(faces.top >= 0 && faces.bottom > faces.top + 2 && faces.bottom < size.height))
     throw InputError(
         fmt::format("{}: frame 0: no piston found on the tube axis (two faces {:.0f} "
                     "px apart, the [piston] height_mm at {:.4f} mm/px)",
