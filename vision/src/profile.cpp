@@ -284,6 +284,9 @@ double EdgeCentroid(const std::vector<double>& p, int first, int last, double no
   }
   if (den == 0) return std::numeric_limits<double>::quiet_NaN();
   const double c = num / den;
+  // A single edge's centroid lies between the first and the last difference; differences of both
+  // signs that nearly cancel (texture, no edge) put it anywhere, even 1e16 rows away: no edge.
+  if (!(c >= first + 0.5 && c <= last - 0.5)) return std::numeric_limits<double>::quiet_NaN();
   if (sigma) {
     // first-order propagation: dc/dP_j = -1/D inside, (c - first - 1/2)/D and (last - 1/2 - c)/D
     // at the ends
