@@ -49,8 +49,9 @@ double HertzTime(double e_star, double reff, double meff, double speed) {
 
 double Tallies::total_dissipated_J() const {
   return dissipated_normal_J + dissipated_tangential_J + dissipated_sliding_J +
-         dissipated_rolling_J + wall_dissipated_normal_J + wall_dissipated_tangential_J +
-         wall_dissipated_sliding_J + wall_dissipated_rolling_J;
+         dissipated_rolling_J + dissipated_spring_J + wall_dissipated_normal_J +
+         wall_dissipated_tangential_J + wall_dissipated_sliding_J + wall_dissipated_rolling_J +
+         wall_dissipated_spring_J;
 }
 
 double RayleighTime(const Material& m, double radius_m, double density_kg_m3) {
@@ -81,6 +82,7 @@ struct WallData {
   double off_time_s = std::numeric_limits<double>::infinity();
   std::vector<std::uint32_t> grain;  // grains within skin of the wall (its Verlet list)
   std::vector<Vec3> shear;
+  std::vector<law::ContactMemory> memory;   // exact tally only: parallel to grain
   std::vector<ContactConstants> constants;  // per grain material
   std::vector<std::uint32_t> thread_begin;  // per thread, its first entry (grains sorted by index)
   Vec3 force;
@@ -120,7 +122,8 @@ struct Engine::Impl {
   // half Verlet list, rows by grain index, partners j > i
   std::vector<std::uint32_t> row_start{0}, neighbour;
   std::vector<Vec3> shear;
-  std::size_t listed_grains = 0;  // grains the list was built for
+  std::vector<law::ContactMemory> memory;  // exact tally only: parallel to neighbour
+  std::size_t listed_grains = 0;           // grains the list was built for
 
   // threads
   std::vector<std::uint32_t> chunk{0, 0};
@@ -134,6 +137,10 @@ struct Engine::Impl {
   bool constants_dirty = true;
   bool step_checked = false;
   bool tallies_on = false;
+  TallyMode tally_mode = TallyMode::kPower;
+  // Exact tally: the contact memories hold the forces of the last evaluation (else the next
+  // evaluation only records them).
+  bool memory_primed = false;
   StressRegion region;
   Tallies tallies;
   std::vector<std::uint16_t> contact_counts;
@@ -171,13 +178,34 @@ struct Engine::Impl {
   template <class Rolling, class Tally, bool kMixed>
   void compute_forces(double dt_history, bool kick);
 
+  bool exact() const { return tallies_on && tally_mode == TallyMode::kExact; }
+
   template <class Rolling, bool kMixed>
   void select_tally() {
+    if (exact()) {
+      // The set-up pass records the forces the next step's first kick uses.
+      force_fn = &Impl::compute_forces<Rolling, law::ExactTally<false>, kMixed>;
+      force_fn_setup = force_fn;
+      return;
+    }
     if (tallies_on)
       force_fn = &Impl::compute_forces<Rolling, law::EnergyTally<false>, kMixed>;
     else
       force_fn = &Impl::compute_forces<Rolling, law::NoTally, kMixed>;
     force_fn_setup = &Impl::compute_forces<Rolling, law::NoTally, kMixed>;
+  }
+  // Exact tally: memories sized to the lists (zero, i.e. unprimed, when they were not kept).
+  void ensure_memory() {
+    if (!exact()) return;
+    if (memory.size() != neighbour.size()) {
+      memory.assign(neighbour.size(), {});
+      memory_primed = false;
+    }
+    for (auto& wall : walls)
+      if (wall.memory.size() != wall.grain.size()) {
+        wall.memory.assign(wall.grain.size(), {});
+        memory_primed = false;
+      }
   }
   template <class Rolling>
   void select_mixed() {
@@ -249,6 +277,7 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
   const std::uint32_t* __restrict nb = neighbour.data();
   const std::uint32_t* __restrict rs = row_start.data();
   Vec3* __restrict sh = shear.data();
+  law::ContactMemory* mem = Tally::kExact ? memory.data() : nullptr;
   const std::size_t nm = materials.size();
   const double overlap_fraction = settings.max_overlap_fraction;
   const bool stress = Tally::kOn;
@@ -280,7 +309,10 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
         const double rsum = ri + rp[j];
         const bool touch = Norm2(xi - xp[j]) < rsum * rsum;
         touching[n_touching] = k;
-        n_touching += touch;
+        if constexpr (Tally::kExact)  // a contact that just ended still owes its last work
+          n_touching += touch || mem[k].active();
+        else
+          n_touching += touch;
         sh[k] *= touch ? 1.0 : 0.0;
       }
       for (std::uint32_t m = 0; m < n_touching; ++m) {
@@ -291,6 +323,15 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
         const double rsum = ri + rj;
         const double r = std::sqrt(Norm2(d));
         law::ContactKinematics kin;
+        if constexpr (Tally::kExact) {
+          if (r >= rsum) {
+            kin.vr = vi - vp[j];
+            kin.w_sum = ri * wi + rj * wp[j];
+            kin.w_rel = wi - wp[j];
+            law::EndContact(kin, tally, &mem[k]);
+            continue;
+          }
+        }
         kin.en = d * (1.0 / r);
         kin.deltan = rsum - r;
         excess = std::max(excess, kin.deltan - overlap_fraction * std::min(ri, rj));
@@ -302,7 +343,8 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
         kin.arm_i = ri;
         kin.arm_j = rj;
         const ContactConstants& c = kMixed ? row_constants[material[j]] : *row_constants;
-        const law::ContactOutput out = law::Interact<Rolling>(c, kin, sh[k], dt_history, tally);
+        const law::ContactOutput out =
+            law::Interact<Rolling>(c, kin, sh[k], dt_history, tally, mem ? &mem[k] : nullptr);
         if constexpr (Tally::kOn) {
           const bool j_in = in_region(xp[j]);
           const double arm =
@@ -339,6 +381,7 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
   const std::size_t k_end = wall.thread_begin[static_cast<std::size_t>(t) + 1];
   const std::uint32_t* __restrict gi = wall.grain.data();
   Vec3* __restrict sh = wall.shear.data();
+  law::ContactMemory* mem = Tally::kExact ? wall.memory.data() : nullptr;
   const ContactConstants* constants = wall.constants.data();
   const double overlap_fraction = settings.max_overlap_fraction;
   Vec3 total{};
@@ -350,6 +393,15 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
     const double deltan = ri - wd.distance;
     if (deltan <= 0) {
       sh[k] = {};
+      if constexpr (Tally::kExact) {
+        if (mem[k].active()) {
+          law::ContactKinematics end;
+          end.vr = v[i] - wall_velocity;
+          end.w_sum = ri * w[i];
+          end.w_rel = w[i];
+          law::EndContact(end, tally, &mem[k]);
+        }
+      }
       continue;
     }
     law::ContactKinematics kin;
@@ -364,7 +416,8 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
     kin.arm_i = ri;
     kin.arm_j = 0;
     const ContactConstants& c = kMixed ? constants[material[i]] : constants[0];
-    const law::ContactOutput out = law::Interact<Rolling>(c, kin, sh[k], dt_history, tally);
+    const law::ContactOutput out =
+        law::Interact<Rolling>(c, kin, sh[k], dt_history, tally, mem ? &mem[k] : nullptr);
     if constexpr (Tally::kOn) {
       if (in_region(x[i])) {
         const double arm = wd.distance;
@@ -373,7 +426,9 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
         for (int a = 0; a < 3; ++a)
           for (int b = 0; b < 3; ++b) tally.sums->stress[3 * a + b] += arm * e[a] * F[b];
       }
-      tally.sums->work_moving_walls += Dot(out.force, wall_velocity) * tally.dt;
+      // (exact tally: the contact's work already takes the wall's displacement)
+      if constexpr (!Tally::kExact)
+        tally.sums->work_moving_walls += Dot(out.force, wall_velocity) * tally.dt;
     }
     f[i] += out.force;
     torque[i] += out.torque_i;
@@ -386,6 +441,9 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
 template <class Rolling, class Tally, bool kMixed>
 void Engine::Impl::compute_forces(double dt_history, bool kick) {
   const int nt = threads();
+  // Exact tally: a set-up pass (no step taken) and the first pass after the memories were reset
+  // only record the forces.
+  [[maybe_unused]] const bool accumulate = dt_history > 0 && memory_primed;
   for (auto& s : scratch) {
     s.tally = {};
     s.wall_force.assign(walls.size(), Vec3{});
@@ -399,11 +457,18 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
   {
     const int t = ThreadId();
     ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
-    using PairTally = std::conditional_t<Tally::kOn, law::EnergyTally<false>, law::NoTally>;
-    using WallTally = std::conditional_t<Tally::kOn, law::EnergyTally<true>, law::NoTally>;
+    using PairTally =
+        std::conditional_t<Tally::kExact, law::ExactTally<false>,
+                           std::conditional_t<Tally::kOn, law::EnergyTally<false>, law::NoTally>>;
+    using WallTally =
+        std::conditional_t<Tally::kExact, law::ExactTally<true>,
+                           std::conditional_t<Tally::kOn, law::EnergyTally<true>, law::NoTally>>;
     PairTally pair_tally{};
     WallTally wall_tally{};
-    if constexpr (Tally::kOn) {
+    if constexpr (Tally::kExact) {
+      pair_tally = {&s.tally, settings.dt_s, accumulate};
+      wall_tally = {&s.tally, settings.dt_s, accumulate};
+    } else if constexpr (Tally::kOn) {
       pair_tally = {&s.tally, settings.dt_s};
       wall_tally = {&s.tally, settings.dt_s};
     }
@@ -453,6 +518,8 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       sum.wall_tangential += a.wall_tangential, sum.wall_sliding += a.wall_sliding;
       sum.wall_rolling += a.wall_rolling, sum.elastic_normal += a.elastic_normal;
       sum.elastic_tangential += a.elastic_tangential;
+      sum.wall_elastic_tangential += a.wall_elastic_tangential;
+      sum.spring += a.spring, sum.wall_spring += a.wall_spring;
       sum.work_moving_walls += a.work_moving_walls;
       for (int k = 0; k < 9; ++k) sum.stress[k] += a.stress[k];
     }
@@ -465,8 +532,11 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
     tallies.wall_dissipated_sliding_J += sum.wall_sliding;
     tallies.wall_dissipated_rolling_J += sum.wall_rolling;
     tallies.work_moving_walls_J += sum.work_moving_walls;
+    tallies.dissipated_spring_J += sum.spring;
+    tallies.wall_dissipated_spring_J += sum.wall_spring;
+    if constexpr (Tally::kExact) memory_primed = true;
     tallies.elastic_normal_J = sum.elastic_normal;
-    tallies.elastic_tangential_J = sum.elastic_tangential;
+    tallies.elastic_tangential_J = sum.elastic_tangential + sum.wall_elastic_tangential;
     for (int k = 0; k < 9; ++k) tallies.stress_sum[static_cast<std::size_t>(k)] = sum.stress[k];
   }
 }
@@ -545,17 +615,27 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
   // New half list; partners in the own cell after i, and in the 13 forward cells.
   std::vector<std::uint32_t> old_row_start, old_neighbour;
   std::vector<Vec3> old_shear;
+  std::vector<law::ContactMemory> old_memory;
   old_row_start.swap(row_start);
   old_neighbour.swap(neighbour);
   old_shear.swap(shear);
+  old_memory.swap(memory);
+  const bool carry_memory = exact() && old_memory.size() == old_neighbour.size();
   const std::size_t old_listed = listed_grains;
-  auto old_history = [&](std::uint32_t a, std::uint32_t b) -> Vec3 {
+  // The history of the pair (a, b) of old indices, as seen from a: the spring and the exact
+  // tally's memory (vectors flip with the pair's order, the normal force parts do not).
+  auto carry_history = [&](std::uint32_t a, std::uint32_t b) {
     double sign = 1.0;
     if (a > b) std::swap(a, b), sign = -1.0;
-    if (a >= old_listed || b >= old_listed) return {};
-    for (std::uint32_t k = old_row_start[a]; k < old_row_start[a + 1]; ++k)
-      if (old_neighbour[k] == b) return old_shear[k] * sign;
-    return {};
+    std::uint32_t slot = kNone;
+    if (a < old_listed && b < old_listed)
+      for (std::uint32_t k = old_row_start[a]; k < old_row_start[a + 1]; ++k)
+        if (old_neighbour[k] == b) slot = k;
+    shear.push_back(slot == kNone ? Vec3{} : old_shear[slot] * sign);
+    if (!carry_memory) return;
+    law::ContactMemory m = slot == kNone ? law::ContactMemory{} : old_memory[slot];
+    m.normal *= sign, m.ft_spring *= sign, m.ft_damping *= sign, m.rolling_torque *= sign;
+    memory.push_back(m);
   };
   struct Offset {
     std::ptrdiff_t dx, dy, dz;
@@ -571,6 +651,7 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
   shear.clear();
   neighbour.reserve(old_neighbour.size() + old_neighbour.size() / 8 + 16);
   shear.reserve(neighbour.capacity());
+  if (carry_memory) memory.reserve(neighbour.capacity());
   const auto inx = static_cast<std::ptrdiff_t>(nx), iny = static_cast<std::ptrdiff_t>(ny),
              inz = static_cast<std::ptrdiff_t>(nz);
   for (std::ptrdiff_t cz = 0; cz < inz; ++cz)
@@ -584,7 +665,7 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
             const double cut = ri + radius[j] + skin;
             if (Norm2(xi - x[j]) < cut * cut) {
               neighbour.push_back(j);
-              shear.push_back(old_history(order[i], order[j]));
+              carry_history(order[i], order[j]);
             }
           };
           for (std::uint32_t j = i + 1; j < cell_start[c + 1]; ++j) consider(j);
@@ -601,8 +682,10 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
   std::vector<std::uint32_t>().swap(old_row_start);
   std::vector<std::uint32_t>().swap(old_neighbour);
   std::vector<Vec3>().swap(old_shear);
+  std::vector<law::ContactMemory>().swap(old_memory);
   neighbour.shrink_to_fit();
   shear.shrink_to_fit();
+  memory.shrink_to_fit();
 
   // Wall lists, carrying each grain's wall history over.
   std::vector<std::uint32_t> old_slot(n_old, kNone);
@@ -611,6 +694,8 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
       old_slot[wall.grain[k]] = static_cast<std::uint32_t>(k);
     std::vector<std::uint32_t> grains;
     std::vector<Vec3> shears;
+    std::vector<law::ContactMemory> memories;
+    const bool carry_wall_memory = exact() && wall.memory.size() == wall.grain.size();
     if (wall.enabled) {
       const double dz = body_dz(wall.body);
       std::visit(
@@ -620,6 +705,8 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
                 grains.push_back(i);
                 const std::uint32_t slot = old_slot[order[i]];
                 shears.push_back(slot == kNone ? Vec3{} : wall.shear[slot]);
+                if (carry_wall_memory)
+                  memories.push_back(slot == kNone ? law::ContactMemory{} : wall.memory[slot]);
               }
           },
           wall.geometry);
@@ -627,6 +714,7 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
     for (std::uint32_t g : wall.grain) old_slot[g] = kNone;
     wall.grain.swap(grains);
     wall.shear.swap(shears);
+    wall.memory.swap(memories);
   }
   for (auto& b : bodies) b.z_at_rebuild = b.state.z_m;
   wall_moved = 0;
@@ -936,6 +1024,7 @@ void Engine::set_wall_enabled(int wall, bool enabled) {
   if (!enabled) {
     w.grain.clear();
     w.shear.clear();
+    w.memory.clear();
     w.force = {};
   } else {
     impl_->list_dirty = true;
@@ -996,11 +1085,27 @@ void Engine::set_threads(int threads) {
   impl_->list_dirty = true;  // re-partition the chunks
 }
 void Engine::set_gravity(const Vec3& g) { impl_->settings.gravity = g; }
-void Engine::enable_tallies(bool on) {
-  impl_->tallies_on = on;
-  impl_->constants_dirty = true;
+void Engine::enable_tallies(bool on, TallyMode mode) {
+  Impl& m = *impl_;
+  const bool was_exact = m.exact();
+  m.tallies_on = on;
+  m.tally_mode = mode;
+  m.constants_dirty = true;
+  if (was_exact != m.exact()) {  // memories are allocated (unprimed) or freed
+    std::vector<law::ContactMemory>().swap(m.memory);
+    for (auto& wall : m.walls) std::vector<law::ContactMemory>().swap(wall.memory);
+    m.memory_primed = false;
+  }
 }
-void Engine::reset_tallies() { impl_->tallies = {}; }
+void Engine::reset_tallies() {
+  // The state parts (elastic energies, stress sum) describe the last step and stay.
+  Tallies kept;
+  const Tallies& t = impl_->tallies;
+  kept.elastic_normal_J = t.elastic_normal_J;
+  kept.elastic_tangential_J = t.elastic_tangential_J;
+  kept.stress_sum = t.stress_sum;
+  impl_->tallies = kept;
+}
 void Engine::set_stress_region(const StressRegion& region) { impl_->region = region; }
 
 std::size_t Engine::remove_grains_if(const std::function<bool(const GrainView&)>& remove,
@@ -1029,8 +1134,10 @@ std::size_t Engine::remove_grains(std::span<const std::size_t> indices,
   }
   // Make sure the list exists for the grains present (history transfer needs it), then compact.
   if (m.constants_dirty) m.refresh_constants();
+  // The forces move with the grains, so the next step's first kick uses the forces its
+  // predecessor's second kick used (velocity Verlet stays consistent, and so does the exact
+  // tally); contacts of a removed grain act on their partners for that half kick.
   m.rebuild(&keep);
-  m.forces_valid = false;
   return removed;
 }
 
@@ -1050,6 +1157,7 @@ void Engine::step() {
   if (m.scratch.size() != static_cast<std::size_t>(m.threads())) m.rebuild(nullptr);
   if (!m.forces_valid) {
     if (m.list_dirty) m.rebuild(nullptr);
+    m.ensure_memory();
     (m.*m.force_fn_setup)(0.0, false);  // forces of the current state; histories untouched
     m.check_watchdogs_after_forces();
     m.forces_valid = true;
@@ -1061,6 +1169,7 @@ void Engine::step() {
     if (m.walls[wi].enabled && m.time >= m.walls[wi].off_time_s)
       set_wall_enabled(static_cast<int>(wi), false);
   if (m.list_dirty) m.rebuild(nullptr);
+  m.ensure_memory();
   (m.*m.force_fn)(m.settings.dt_s, true);
   m.finish_bodies();
   for (const auto& s : m.scratch)
@@ -1143,6 +1252,23 @@ double Engine::rotational_kinetic_energy_J() const {
 double Engine::kinetic_energy_J() const {
   return translational_kinetic_energy_J() + rotational_kinetic_energy_J();
 }
+double Engine::verlet_kinetic_energy_J() const {
+  const Impl& m = *impl_;
+  const double c = m.settings.dt_s * m.settings.dt_s / 8.0;
+  const Vec3 g = m.settings.gravity;
+  double e = kinetic_energy_J();
+  for (std::size_t i = 0; i < m.x.size(); ++i) {
+    const Vec3 total = m.f[i] + g * (1.0 / m.inv_mass[i]);
+    e -= c * (Norm2(total) * m.inv_mass[i] + Norm2(m.torque[i]) * m.inv_inertia[i]);
+  }
+  for (const auto& b : m.bodies) {
+    if (b.spec.fixed) continue;
+    const double force = b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * g.z;
+    e -= c * force * force / b.spec.mass_kg;
+  }
+  return e;
+}
+
 double Engine::gravitational_potential_J() const {
   const Impl& m = *impl_;
   double e = 0;
@@ -1169,9 +1295,11 @@ std::size_t Engine::allocated_bytes() const {
   std::size_t b = Bytes(m.x) + Bytes(m.v) + Bytes(m.w) + Bytes(m.f) + Bytes(m.torque) +
                   Bytes(m.x_ref) + Bytes(m.radius) + Bytes(m.inv_mass) + Bytes(m.inv_inertia) +
                   Bytes(m.id) + Bytes(m.material) + Bytes(m.row_start) + Bytes(m.neighbour) +
-                  Bytes(m.shear) + Bytes(m.contact_counts) + Bytes(m.chunk) + Bytes(m.pair);
+                  Bytes(m.shear) + Bytes(m.memory) + Bytes(m.contact_counts) + Bytes(m.chunk) +
+                  Bytes(m.pair);
   for (const auto& wall : m.walls)
-    b += Bytes(wall.grain) + Bytes(wall.shear) + Bytes(wall.constants) + sizeof(WallData);
+    b += Bytes(wall.grain) + Bytes(wall.shear) + Bytes(wall.memory) + Bytes(wall.constants) +
+         sizeof(WallData);
   for (const auto& s : m.scratch)
     b += Bytes(s.ghost_force) + Bytes(s.ghost_torque) + Bytes(s.wall_force) + sizeof(ThreadScratch);
   return b + sizeof(Impl);
@@ -1255,6 +1383,11 @@ void Engine::restore_state(const EngineState& s) {
   }
   for (std::size_t b = 0; b < m.bodies.size(); ++b) m.bodies[b].state = s.bodies[b];
   m.tallies = s.tallies;
+  // The exact tally's memories are not part of the state: the first step after a restore only
+  // records the forces (its work is not tallied).
+  std::vector<law::ContactMemory>().swap(m.memory);
+  for (auto& wall : m.walls) std::vector<law::ContactMemory>().swap(wall.memory);
+  m.memory_primed = false;
   m.max_radius = 0;
   for (double r : m.radius) m.max_radius = std::max(m.max_radius, r);
   if (m.constants_dirty) m.refresh_constants();

@@ -32,11 +32,12 @@ TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(1000
 // grains collapses into a pile under 10 g. `friction` 0: normal damping only; 0.5: plus the
 // tangential spring, its damping and Coulomb sliding. Returns (energy lost) / (energy tallied as
 // dissipated).
-double EnergyBalance(double friction, Tallies* out) {
+double EnergyBalance(double friction, Tallies* out, TallyMode mode = TallyMode::kPower,
+                     double dt_fraction = 0.025) {
   Settings s;
   s.skin_m = 0.2 * kR;
   const Material m = Glass(0.6, friction);
-  s.dt_s = 0.025 * RayleighTime(m, 0.8 * kR, kRho);
+  s.dt_s = dt_fraction * RayleighTime(m, 0.8 * kR, kRho);
   s.expected_impact_speed_m_s = 3.0;
   Engine e(s);
   const int mat = e.add_material(m);
@@ -45,15 +46,17 @@ double EnergyBalance(double friction, Tallies* out) {
   AddBox(e, mat, n_side * a);
   AddLatticeGrains(e, n_side, a, 0.3, 3);
   e.set_gravity({0, 0, -100.0});
-  e.enable_tallies(true);
+  e.enable_tallies(true, mode);
   e.step();
   e.reset_tallies();
   auto total = [&] {
-    return e.kinetic_energy_J() + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
+    const double kinetic =
+        mode == TallyMode::kExact ? e.verlet_kinetic_energy_J() : e.kinetic_energy_J();
+    return kinetic + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
            e.tallies().elastic_tangential_J;
   };
   const double e0 = total();
-  e.run(30000);
+  e.run(static_cast<std::uint64_t>(30000 * 0.025 / dt_fraction));
   *out = e.tallies();
   EXPECT_GT(e.tallies().total_dissipated_J(), 0.5 * (e0 - total()));
   return (e0 - total()) / e.tallies().total_dissipated_J();
@@ -77,6 +80,37 @@ TEST(Energy, TalliesCloseTheEnergyBalance) {
   EXPECT_GT(t.dissipated_sliding_J, 0);
   EXPECT_GT(t.dissipated_tangential_J, 0);
   std::printf("energy balance with friction: lost / tallied = %.4f\n", with_friction);
+}
+
+// The exact tally on the same collapse: what is lost equals what is tallied up to the trapezoid
+// rule's error on the Hertz potential, O(dt^2) (measured 6e-5 at 0.025 T_R and 9.7e-4 at 0.1 T_R
+// without friction, 3e-5 and 4.9e-4 with; the first-order tally: 1 % at 0.025 T_R). The bars:
+// 2e-4 at 0.025 T_R, and the error growing as dt^2 (x16 for 4x dt, within a factor 2), which a
+// first-order term (x4) would break.
+TEST(Energy, ExactTalliesCloseTheBalanceInAClosedBox) {
+  for (double friction : {0.0, 0.5}) {
+    double error[2];
+    const double fractions[2] = {0.025, 0.1};
+    for (int k = 0; k < 2; ++k) {
+      Tallies t;
+      error[k] = std::abs(EnergyBalance(friction, &t, TallyMode::kExact, fractions[k]) - 1);
+      std::printf(
+          "exact tally, mu %.1f, dt %.3f T_R: |lost / tallied - 1| = %.2e (spring %+.2e, "
+          "sliding %.2e of the dissipation)\n",
+          friction, fractions[k], error[k],
+          (t.dissipated_spring_J + t.wall_dissipated_spring_J) / t.total_dissipated_J(),
+          (t.dissipated_sliding_J + t.wall_dissipated_sliding_J) / t.total_dissipated_J());
+      if (friction == 0) {
+        EXPECT_EQ(t.dissipated_sliding_J + t.dissipated_spring_J, 0);
+      } else {
+        EXPECT_GT(t.dissipated_sliding_J, 0);
+        EXPECT_GT(t.dissipated_tangential_J, 0);
+      }
+    }
+    EXPECT_LT(error[0], 2e-4) << "mu " << friction;
+    EXPECT_GT(error[1] / error[0], 8) << "mu " << friction;
+    EXPECT_LT(error[1] / error[0], 32) << "mu " << friction;
+  }
 }
 
 using PairSet = std::set<std::pair<GrainId, GrainId>>;

@@ -43,6 +43,17 @@ using GrainId = std::uint64_t;
 
 enum class RollingModel { kNone, kCdt };
 
+// How the tallies take the energy dissipated at the contacts (see Tallies).
+//  kPower: each contact's dissipative power at the step's mid-step velocities times dt; cheap, but
+//    the energy balance closes only to first order in dt (~1.5 % at 0.1 T_Rayleigh).
+//  kExact: each force part's work over the step by the trapezoid rule on the contact's relative
+//    displacement, as velocity Verlet's kicks add it up; the balance
+//      work_gravity + work_load = d(verlet_kinetic_energy_J) + d(elastic) + total_dissipated_J
+//    (plus -d(gravitational potential) = work_gravity) closes to rounding plus the trapezoid rule's
+//    O(dt^2) error on the Hertz potential. Keeps the previous force of every listed contact
+//    (112 bytes per listed pair).
+enum class TallyMode { kPower, kExact };
+
 struct Settings {
   double dt_s = 0.0;          // time step; required (> 0)
   Vec3 gravity{0, 0, -9.81};  // m/s^2
@@ -102,20 +113,41 @@ struct StressRegion {
 // Tallies (only when enabled with enable_tallies(true); otherwise the law is compiled without
 // them). Energies dissipated and works are accumulated since enable/reset; elastic energies, the
 // stress sum and the contact counts describe the last step.
+//
+// Definitions, kPower: normal damping sum gamma_n vn^2 dt, tangential damping (sticking) sum
+// gamma_t |vt|^2 dt, Coulomb sliding sum mu |Fn| |slip|, rolling sum m . w_rel dt, at the
+// mid-step velocities.
+// kExact, per contact and step (dt, relative displacement of the contact as above):
+//   normal damping      -(trapezoid work of the damping force -gamma_n vn n)
+//   tangential damping  -(trapezoid work of -gamma_t vt, sticking steps)
+//   rolling             -(trapezoid work of the CDT torque on the relative rotation)
+//   sliding             on steps that end at the Coulomb limit: -(trapezoid work of the
+//                       tangential spring/Coulomb force) - d(1/2 kt |s|^2), the work the spring
+//                       did not store
+//   spring              the same on sticking steps (and as a contact ends): the incremental
+//                       Mindlin spring is not a potential (kt grows with the overlap under a
+//                       stored s, s is re-projected as the contact turns), so its force's work
+//                       and its stored energy differ; signed, small.
+// The Hertz normal force's elastic part is conservative: its energy is the potential
+// 2/5 kn delta^2 and its trapezoid work differs from it by O(dt^2), the only term not closed.
 struct Tallies {
   // dissipated at grain-grain contacts
-  double dissipated_normal_J = 0;      // normal damping, sum gamma_n vn^2 dt
-  double dissipated_tangential_J = 0;  // tangential damping while sticking, sum gamma_t vt^2 dt
-  double dissipated_sliding_J = 0;     // Coulomb sliding, sum mu |Fn| |slip|
+  double dissipated_normal_J = 0;      // normal damping
+  double dissipated_tangential_J = 0;  // tangential damping while sticking
+  double dissipated_sliding_J = 0;     // Coulomb sliding
   double dissipated_rolling_J = 0;     // CDT rolling resistance
+  double dissipated_spring_J = 0;      // kExact only: the spring's non-potential work
   // the same at grain-wall contacts
   double wall_dissipated_normal_J = 0;
   double wall_dissipated_tangential_J = 0;
   double wall_dissipated_sliding_J = 0;
   double wall_dissipated_rolling_J = 0;
-  double work_gravity_J = 0;       // on grains and bodies
-  double work_load_J = 0;          // by the bodies' external loads
-  double work_moving_walls_J = 0;  // by walls on bodies on the grains
+  double wall_dissipated_spring_J = 0;
+  double work_gravity_J = 0;  // on grains and bodies (= -d gravitational_potential_J)
+  double work_load_J = 0;     // by the bodies' external loads
+  // by walls moving with bodies on the grains (kPower only: with kExact a contact's work takes
+  // both sides' displacement, and the bodies' kinetic energy is in the balance)
+  double work_moving_walls_J = 0;
   // state of the last step
   double elastic_normal_J = 0;      // sum 2/5 kn delta^2 (grain-grain and grain-wall)
   double elastic_tangential_J = 0;  // sum 1/2 kt |s|^2
@@ -206,8 +238,10 @@ class Engine {
   void set_dt(double dt_s);
   void set_threads(int threads);
   void set_gravity(const Vec3& g);
-  void enable_tallies(bool on);
-  void reset_tallies();
+  // Tallies on or off, and how dissipation is taken; compiled for the choice (off costs nothing,
+  // kPower nothing beyond its sums). Energies dissipated accumulate from the next step on.
+  void enable_tallies(bool on, TallyMode mode = TallyMode::kPower);
+  void reset_tallies();  // zeroes the energies dissipated and the works (not the state parts)
   void set_stress_region(const StressRegion& region);
 
   // ---- removal (stable compaction; others keep their contact histories) ----
@@ -244,6 +278,10 @@ class Engine {
   double translational_kinetic_energy_J() const;
   double rotational_kinetic_energy_J() const;
   double kinetic_energy_J() const;
+  // kinetic_energy_J() - dt^2/8 sum (|F|^2/m + |T|^2/I) over grains and bodies (F, T: total force
+  // and torque of the last step): velocity Verlet changes it over a step by exactly the trapezoid
+  // work of the forces, so it is the kinetic energy that closes the kExact balance.
+  double verlet_kinetic_energy_J() const;
   double gravitational_potential_J() const;  // -sum m g.x over grains and bodies (zero at origin)
   std::size_t listed_pairs() const;          // pairs in the Verlet list
   std::size_t contact_count() const;         // grain-grain pairs touching now

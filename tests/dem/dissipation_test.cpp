@@ -1,0 +1,190 @@
+// The exact dissipation tally (TallyMode::kExact) closes the energy balance of a dense, frictional
+// granular flow: a small silo with a loaded piston, settled behind a plug and then discharged.
+#include <cmath>
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "silotwin/dem/engine.hpp"
+#include "test_scenes.hpp"
+
+namespace silotwin::dem {
+namespace {
+
+using testing::Glass;
+using testing::Sphere;
+
+constexpr double kR = 0.5e-3, kRho = 2500.0;
+constexpr double kRemoveBelow = -5e-3;
+
+struct Silo {
+  Engine engine;
+  int plug = -1, piston = -1;
+};
+
+// ~250 grains (radii 0.9-1 kR) on a jittered lattice in a tube of radius 4.2 mm above a base with a
+// 3.4 mm orifice closed by a plug; a 5 g piston loaded with 0.05 N rides on top.
+Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0) {
+  Settings s;
+  if (rolling_friction > 0) s.rolling = RollingModel::kCdt;
+  s.skin_m = 0.2 * kR;
+  Material m = Glass(0.5, friction);
+  m.rolling_friction = rolling_friction;
+  s.dt_s = dt_fraction * RayleighTime(m, 0.9 * kR, kRho);
+  Silo silo{Engine(s)};
+  Engine& e = silo.engine;
+  const int mat = e.add_material(m);
+  const double tube = 4.2e-3;
+  CylinderWall cylinder;
+  cylinder.radius = tube;
+  e.add_wall(cylinder, mat);
+  PlateWithHoleWall base;
+  base.hole_radius = 2.2e-3;
+  e.add_wall(base, mat);
+  DiskWall plug;
+  plug.radius = 2.3e-3;
+  silo.plug = e.add_wall(plug, mat);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const double a = 2.15 * kR;
+  double top = 0;
+  for (int iz = 0; iz < 8; ++iz)
+    for (int iy = -4; iy <= 4; ++iy)
+      for (int ix = -4; ix <= 4; ++ix) {
+        const double x = ix * a, y = iy * a, z = (iz + 0.6) * a;
+        if (std::hypot(x, y) > tube - 1.1 * kR) continue;
+        const double jitter = 0.05 * kR;
+        e.add_grain(Sphere({x + jitter * u(rng), y + jitter * u(rng), z},
+                           {0.05 * u(rng), 0.05 * u(rng), 0.05 * u(rng)},
+                           kR * (0.95 + 0.05 * u(rng)), kRho));
+        top = z + kR;
+      }
+  BodySpec piston;
+  piston.mass_kg = 0.005;
+  piston.load_N = -0.05;
+  piston.z_m = top + 0.2 * kR;
+  silo.piston = e.add_body(piston);
+  DiskWall face;
+  face.z = piston.z_m;
+  face.radius = tube - 0.1e-3;
+  e.add_wall(face, mat, silo.piston);
+  e.enable_tallies(true, TallyMode::kExact);
+  return silo;
+}
+
+double MechanicalEnergy(const Engine& e) {
+  return e.verlet_kinetic_energy_J() + e.gravitational_potential_J() +
+         e.tallies().elastic_normal_J + e.tallies().elastic_tangential_J;
+}
+
+struct Closure {
+  double error;  // |d(mechanical) - work_load + dissipated + removed| / dissipated
+  Tallies tallies;
+};
+
+// Runs `steps` steps (removing the grains that fell 5 mm below the base every 100) from a primed
+// state and returns the balance's relative error.
+Closure RunBalance(Engine& e, int steps) {
+  e.reset_tallies();
+  const double e0 = MechanicalEnergy(e);
+  double removed = 0;
+  for (int k = 0; k < steps; ++k) {
+    e.step();
+    if ((k + 1) % 100 == 0) {
+      const double before = MechanicalEnergy(e);
+      e.remove_grains_if([](const GrainView& g) { return g.position.z < kRemoveBelow; });
+      removed += before - MechanicalEnergy(e);
+    }
+  }
+  const Tallies& t = e.tallies();
+  const double residual =
+      MechanicalEnergy(e) - e0 - t.work_load_J + t.total_dissipated_J() + removed;
+  return {std::abs(residual) / t.total_dissipated_J(), t};
+}
+
+void Print(const char* phase, double dt_fraction, const Closure& c, const Engine& e) {
+  const Tallies& t = c.tallies;
+  const double d = t.total_dissipated_J();
+  std::printf(
+      "%s at %.2f T_R (%zu grains): closure %.2e of %.3e J dissipated; normal %.3f tangential %.3f "
+      "sliding %.3f rolling %.3f spring %+.4f (grain-wall share %.3f)\n",
+      phase, dt_fraction, e.size(), c.error, d,
+      (t.dissipated_normal_J + t.wall_dissipated_normal_J) / d,
+      (t.dissipated_tangential_J + t.wall_dissipated_tangential_J) / d,
+      (t.dissipated_sliding_J + t.wall_dissipated_sliding_J) / d,
+      (t.dissipated_rolling_J + t.wall_dissipated_rolling_J) / d,
+      (t.dissipated_spring_J + t.wall_dissipated_spring_J) / d,
+      (t.wall_dissipated_normal_J + t.wall_dissipated_tangential_J + t.wall_dissipated_sliding_J +
+       t.wall_dissipated_spring_J) /
+          d);
+}
+
+// The balance's only unclosed term is the trapezoid rule's error on the Hertz potential, O(dt^2)
+// per contact and bounded (measured: closure 6e-5 at 0.025 T_R and 1e-3 at 0.1 T_R in the
+// collapsing gas of engine_test, 16x per 4x in dt). Here the flow is dense and slow, so the
+// overlaps change little per step: the bar is 1e-3 at 0.1 T_R (the first-order tally misses by
+// ~1.5 % there). A force part missed or counted twice, a kick that does not use the forces the
+// memory holds, or a history lost across a rebuild or a removal shows at the 1e-2 level or more.
+TEST(ExactDissipation, ClosesTheBalanceOfASettlingAndDischargingSilo) {
+  const double dt_fraction = 0.1;
+  Silo silo = MakeSilo(0.5, dt_fraction);
+  Engine& e = silo.engine;
+  e.step();  // primes the contact memories
+  const Closure settle = RunBalance(e, 20000);
+  Print("settling", dt_fraction, settle, e);
+  EXPECT_LT(settle.error, 1e-3);
+  EXPECT_GT(settle.tallies.dissipated_sliding_J, 0);
+  EXPECT_GT(settle.tallies.wall_dissipated_sliding_J, 0);
+  EXPECT_GT(settle.tallies.dissipated_normal_J, 0);
+  EXPECT_GT(settle.tallies.dissipated_tangential_J, 0);
+
+  const std::size_t before = e.size();
+  e.set_wall_enabled(silo.plug, false);
+  e.step();
+  // the plug's contacts vanish: an external change, not part of the balance
+  const Closure discharge = RunBalance(e, 20000);
+  Print("discharge", dt_fraction, discharge, e);
+  EXPECT_LT(discharge.error, 1e-3);
+  EXPECT_LT(e.size(), before - 10) << "the silo should discharge";
+  EXPECT_GT(discharge.tallies.work_load_J, 0) << "the loaded piston descends with the column";
+  // The spring's non-potential work is a small part of the dissipation (the model's, not the
+  // tally's: it does not shrink with dt).
+  EXPECT_LT(std::abs(discharge.tallies.dissipated_spring_J),
+            0.05 * discharge.tallies.total_dissipated_J());
+}
+
+// With CDT rolling resistance its torque's work is tallied too, and the balance still closes.
+TEST(ExactDissipation, ClosesWithRollingResistance) {
+  Silo silo = MakeSilo(0.5, 0.1, 0.1);
+  Engine& e = silo.engine;
+  e.step();
+  const Closure settle = RunBalance(e, 10000);
+  Print("settling with CDT rolling", 0.1, settle, e);
+  EXPECT_LT(settle.error, 1e-3);
+  EXPECT_GT(settle.tallies.dissipated_rolling_J, 0.01 * settle.tallies.total_dissipated_J());
+  EXPECT_GT(settle.tallies.wall_dissipated_rolling_J, 0);
+}
+
+// The first-order tally on the same flow, for comparison (printed; its error is O(dt)).
+TEST(ExactDissipation, FirstOrderTallyMissesByPercents) {
+  const double dt_fraction = 0.1;
+  Silo silo = MakeSilo(0.5, dt_fraction);
+  Engine& e = silo.engine;
+  e.enable_tallies(true, TallyMode::kPower);
+  e.step();
+  e.reset_tallies();
+  auto mech = [&] {
+    return e.kinetic_energy_J() + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
+           e.tallies().elastic_tangential_J;
+  };
+  const double e0 = mech();
+  e.run(15000);
+  const Tallies& t = e.tallies();
+  const double error =
+      std::abs(mech() - e0 - t.work_load_J + t.total_dissipated_J()) / t.total_dissipated_J();
+  std::printf("first-order tally, settling at %.2f T_R: closure %.2e\n", dt_fraction, error);
+  EXPECT_GT(error, 3e-3);
+}
+
+}  // namespace
+}  // namespace silotwin::dem
