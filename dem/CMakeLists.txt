@@ -9,3 +9,6 @@ target_link_libraries(silotwin_dem PUBLIC silotwin_core silotwin_flags PRIVATE f
 if(SILOTWIN_OPENMP AND TARGET OpenMP::OpenMP_CXX)
   target_link_libraries(silotwin_dem PUBLIC OpenMP::OpenMP_CXX)
 endif()
+# The batched pair kernel is a `#pragma omp simd` loop (also without OpenMP); sqrt vectorises only
+# without errno (the engine never reads errno).
+target_compile_options(silotwin_dem PRIVATE -fopenmp-simd -fno-math-errno)

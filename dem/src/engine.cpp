@@ -223,6 +223,8 @@ struct Engine::Impl {
 
   template <class Rolling, class Tally, bool kMixed>
   void pair_forces(int t, double dt_history, Tally tally);
+  template <bool kMixed>
+  void pair_forces_batched(int t, double dt_history);
   template <class Rolling, class Tally, bool kMixed, class Geometry>
   void wall_forces(WallData& wall, const Geometry& g, double dz, const Vec3& wall_velocity,
                    double dt_history, Tally tally, ThreadScratch& s, std::size_t wall_index, int t);
@@ -373,6 +375,172 @@ void Engine::Impl::pair_forces(int t, double dt_history, Tally tally) {
   s.overlap_excess = excess;
 }
 
+// The pair forces of the plain law (no rolling, no tallies: the production path), vectorised
+// across contacts. Touching pairs of consecutive rows are collected into a batch (branch-free);
+// their partners' state is gathered into arrays, the law runs over the batch as a SIMD loop
+// (Coulomb clamp as a select), and the forces are scattered back in list order, so the sums are
+// reproducible. Same formulas as law::Interact.
+namespace {
+constexpr std::uint32_t kPairBatch = 64;
+struct alignas(64) PairBatch {
+  std::uint32_t k[kPairBatch], i[kPairBatch], j[kPairBatch];
+  double dx[kPairBatch], dy[kPairBatch], dz[kPairBatch];
+  double ri[kPairBatch], rj[kPairBatch], im[kPairBatch];  // im: 1/m_i + 1/m_j
+  double vx[kPairBatch], vy[kPairBatch], vz[kPairBatch];  // v_i - v_j
+  double wx[kPairBatch], wy[kPairBatch], wz[kPairBatch];  // r_i w_i + r_j w_j
+  double sx[kPairBatch], sy[kPairBatch], sz[kPairBatch];  // spring (in: history, out: new)
+  double fx[kPairBatch], fy[kPairBatch], fz[kPairBatch];  // force on i
+  double tx[kPairBatch], ty[kPairBatch], tz[kPairBatch];  // n x ft (torque on i: -r_i n x ft)
+  double kn[kPairBatch], kt[kPairBatch], gn[kPairBatch], gt[kPairBatch], mu[kPairBatch];
+};
+
+// The law over a batch, as one SIMD loop (a free function: captured references would keep GCC
+// from hoisting the constants and vectorising). Returns max(excess, overlap excess of the batch).
+template <bool kMixed>
+double BatchLaw(PairBatch& b, std::uint32_t count, const ContactConstants& c0, double dt_history,
+                double overlap_fraction, double excess) {
+  const double kn0 = c0.kn_coef, kt0 = c0.kt_coef, gn0 = c0.gn_coef, gt0 = c0.gt_coef,
+               mu0 = c0.friction;
+  double batch_excess = excess;
+#pragma omp simd reduction(max : batch_excess)
+  for (std::uint32_t m = 0; m < count; ++m) {
+    const double kn_coef = kMixed ? b.kn[m] : kn0;
+    const double kt_coef = kMixed ? b.kt[m] : kt0;
+    const double gn_coef = kMixed ? b.gn[m] : gn0;
+    const double gt_coef = kMixed ? b.gt[m] : gt0;
+    const double friction = kMixed ? b.mu[m] : mu0;
+    const double ri = b.ri[m], rj = b.rj[m];
+    const double r = std::sqrt(b.dx[m] * b.dx[m] + b.dy[m] * b.dy[m] + b.dz[m] * b.dz[m]);
+    const double inv_r = 1.0 / r;
+    const double ex = b.dx[m] * inv_r, ey = b.dy[m] * inv_r, ez = b.dz[m] * inv_r;
+    const double rsum = ri + rj;
+    const double deltan = rsum - r;
+    batch_excess = std::max(batch_excess, deltan - overlap_fraction * std::min(ri, rj));
+    const double reff = ri * rj / rsum;
+    const double meff = 1.0 / b.im[m];
+    const double vrx = b.vx[m], vry = b.vy[m], vrz = b.vz[m];
+    const double vn = vrx * ex + vry * ey + vrz * ez;
+    // relative velocity of the contact points: vt + n x (r_i w_i + r_j w_j)
+    const double vtx = vrx - vn * ex + (ey * b.wz[m] - ez * b.wy[m]);
+    const double vty = vry - vn * ey + (ez * b.wx[m] - ex * b.wz[m]);
+    const double vtz = vrz - vn * ez + (ex * b.wy[m] - ey * b.wx[m]);
+    const double sqrtval = std::sqrt(reff * deltan);
+    const double kn = kn_coef * sqrtval;
+    const double kt = kt_coef * sqrtval;
+    const double damping_root = std::sqrt(sqrtval * meff);
+    const double gamman = gn_coef * damping_root;
+    const double gammat = gt_coef * damping_root;
+    const double fn = kn * deltan - gamman * vn;
+    double sx = b.sx[m] + vtx * dt_history, sy = b.sy[m] + vty * dt_history,
+           sz = b.sz[m] + vtz * dt_history;
+    const double sn = sx * ex + sy * ey + sz * ez;
+    sx -= sn * ex, sy -= sn * ey, sz -= sn * ez;
+    const double s2 = sx * sx + sy * sy + sz * sz;
+    const double ft_limit = friction * std::abs(fn);
+    const bool sliding = kt * kt * s2 > ft_limit * ft_limit;
+    // Coulomb: the spring slips back to the limit (no damping then); a select, not a branch.
+    const double ratio = sliding ? ft_limit / (kt * std::sqrt(s2)) : 1.0;
+    const double damping = sliding ? 0.0 : gammat;
+    const double spring = -kt * ratio;
+    const double ftx = spring * sx - damping * vtx;
+    const double fty = spring * sy - damping * vty;
+    const double ftz = spring * sz - damping * vtz;
+    b.sx[m] = sx * ratio, b.sy[m] = sy * ratio, b.sz[m] = sz * ratio;
+    b.fx[m] = fn * ex + ftx, b.fy[m] = fn * ey + fty, b.fz[m] = fn * ez + ftz;
+    b.tx[m] = ey * ftz - ez * fty, b.ty[m] = ez * ftx - ex * ftz, b.tz[m] = ex * fty - ey * ftx;
+  }
+  return batch_excess;
+}
+}  // namespace
+
+template <bool kMixed>
+void Engine::Impl::pair_forces_batched(int t, double dt_history) {
+  const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
+  const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
+  ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
+  Vec3* __restrict fo = f.data();
+  Vec3* __restrict to = torque.data();
+  Vec3* __restrict gf = s.ghost_force.data();
+  Vec3* __restrict gt = s.ghost_torque.data();
+  const Vec3* __restrict xp = x.data();
+  const Vec3* __restrict vp = v.data();
+  const Vec3* __restrict wp = w.data();
+  const double* __restrict rp = radius.data();
+  const double* __restrict imp = inv_mass.data();
+  const std::uint32_t* __restrict nb = neighbour.data();
+  const std::uint32_t* __restrict rs = row_start.data();
+  Vec3* __restrict sh = shear.data();
+  const std::size_t nm = materials.size();
+  const double overlap_fraction = settings.max_overlap_fraction;
+  double excess = -std::numeric_limits<double>::infinity();
+
+  for (std::uint32_t i = begin; i < end; ++i) {
+    fo[i] = {};
+    to[i] = {};
+  }
+  std::fill(s.ghost_force.begin(), s.ghost_force.end(), Vec3{});
+  std::fill(s.ghost_torque.begin(), s.ghost_torque.end(), Vec3{});
+
+  PairBatch b;
+  std::uint32_t n = 0;
+  auto flush = [&] {
+    // Gather the partners' state.
+    for (std::uint32_t m = 0; m < n; ++m) {
+      const std::uint32_t i = b.i[m], j = b.j[m];
+      const double ri = rp[i], rj = rp[j];
+      b.ri[m] = ri, b.rj[m] = rj;
+      b.im[m] = imp[i] + imp[j];
+      const Vec3 vr = vp[i] - vp[j];
+      const Vec3 ws = ri * wp[i] + rj * wp[j];
+      b.vx[m] = vr.x, b.vy[m] = vr.y, b.vz[m] = vr.z;
+      b.wx[m] = ws.x, b.wy[m] = ws.y, b.wz[m] = ws.z;
+      const Vec3 old = sh[b.k[m]];
+      b.sx[m] = old.x, b.sy[m] = old.y, b.sz[m] = old.z;
+      if constexpr (kMixed) {
+        const ContactConstants& c = pair[material[i] * nm + material[j]];
+        b.kn[m] = c.kn_coef, b.kt[m] = c.kt_coef, b.gn[m] = c.gn_coef, b.gt[m] = c.gt_coef;
+        b.mu[m] = c.friction;
+      }
+    }
+    excess = BatchLaw<kMixed>(b, n, pair[0], dt_history, overlap_fraction, excess);
+    // Scatter in list order.
+    for (std::uint32_t m = 0; m < n; ++m) {
+      const std::uint32_t i = b.i[m], j = b.j[m];
+      sh[b.k[m]] = {b.sx[m], b.sy[m], b.sz[m]};
+      const Vec3 force{b.fx[m], b.fy[m], b.fz[m]};
+      const Vec3 tor{b.tx[m], b.ty[m], b.tz[m]};
+      fo[i] += force;
+      to[i] -= b.ri[m] * tor;
+      if (j < end) {
+        fo[j] -= force;
+        to[j] -= b.rj[m] * tor;
+      } else {
+        gf[j - end] -= force;
+        gt[j - end] -= b.rj[m] * tor;
+      }
+    }
+    n = 0;
+  };
+
+  for (std::uint32_t i = begin; i < end; ++i) {
+    const Vec3 xi = xp[i];
+    const double ri = rp[i];
+    for (std::uint32_t k = rs[i]; k < rs[i + 1]; ++k) {
+      const std::uint32_t j = nb[k];
+      const Vec3 d = xi - xp[j];
+      const double rsum = ri + rp[j];
+      const bool touch = Norm2(d) < rsum * rsum;
+      b.k[n] = k, b.i[n] = i, b.j[n] = j;
+      b.dx[n] = d.x, b.dy[n] = d.y, b.dz[n] = d.z;
+      n += touch;
+      sh[k] *= touch ? 1.0 : 0.0;
+      if (n == kPairBatch) flush();
+    }
+  }
+  flush();
+  s.overlap_excess = excess;
+}
+
 template <class Rolling, class Tally, bool kMixed, class Geometry>
 void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dz,
                                const Vec3& wall_velocity, double dt_history, Tally tally,
@@ -472,7 +640,10 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       pair_tally = {&s.tally, settings.dt_s};
       wall_tally = {&s.tally, settings.dt_s};
     }
-    pair_forces<Rolling, PairTally, kMixed>(t, dt_history, pair_tally);
+    if constexpr (std::is_same_v<Rolling, law::NoRolling> && !Tally::kOn)
+      pair_forces_batched<kMixed>(t, dt_history);
+    else
+      pair_forces<Rolling, PairTally, kMixed>(t, dt_history, pair_tally);
     for (std::size_t wi = 0; wi < walls.size(); ++wi) {
       WallData& wall = walls[wi];
       if (!wall.enabled || wall.grain.empty()) continue;
