@@ -3,11 +3,22 @@
 // 0.25, e = 0.95, mu = 0.5 (walls alike), dt = 2e-6 s, skin 0.3 mm. Grains below the box floor (z <
 // -5 mm, where LIGGGHTS loses them) are removed every 100 steps, like LIGGGHTS' lost atoms. Prints
 // one line: grains, steps, loop seconds, particle-steps/s (initial grains x steps / loop time, as
-// the LIGGGHTS figure), engine bytes per grain and the RSS growth per grain.
+// the LIGGGHTS figure) and memory per grain:
+//   bytes_per_grain       the engine's own arrays at the end (capacities; Engine::allocated_bytes)
+//                         per grain present then; the others per grain at the start:
+//   rss_bytes_per_grain   the process's resident-set growth since before the engine was built
+//   trimmed_rss_bytes_per_grain  the same after malloc_trim(0) returned the heap's free pages: what
+//                         the process holds beyond the engine's arrays is then the allocator's and
+//                         the run-time's own (thread stacks, the OpenMP pool), not the engine's
+//   peak_rss_bytes_per_grain  VmHWM growth: the high-water mark, during a list rebuild (old and new
+//                         list and the permuted grain arrays exist together for a moment)
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <string>
+
+#include <malloc.h>
 
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
@@ -16,18 +27,20 @@
 #include "silotwin/dem/packing.hpp"
 
 namespace {
-long RssKiB() {
+// A field of /proc/self/status in KiB (VmRSS: resident now, VmHWM: its peak).
+long StatusKiB(const std::string& field) {
   std::ifstream status("/proc/self/status");
   std::string key;
   long value = 0;
   while (status >> key) {
-    if (key == "VmRSS:") {
+    if (key == field) {
       status >> value;
       return value;
     }
   }
   return 0;
 }
+long RssKiB() { return StatusKiB("VmRSS:"); }
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -46,7 +59,9 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   const auto spheres = ReadPacking(packing);
+  malloc_trim(0);
   const long rss_before = RssKiB();
+  const long peak_before = StatusKiB("VmHWM:");
   Settings s;
   s.dt_s = 2e-6;
   s.skin_m = 0.3e-3;
@@ -86,13 +101,20 @@ int main(int argc, char** argv) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const long rss_after = RssKiB();
+  const long peak_after = StatusKiB("VmHWM:");
+  malloc_trim(0);
+  const long rss_trimmed = RssKiB();
+  const auto per_grain = [&](long kib) {
+    return 1024.0 * static_cast<double>(kib) / static_cast<double>(n0);
+  };
   fmt::print(
       "silotwin threads={} grains={} steps={} loop_s={:.4f} particle_steps_per_s={:.4e} "
-      "bytes_per_grain={:.1f} rss_bytes_per_grain={:.1f} grains_left={} rebuilds={} "
-      "listed_pairs={} contacts={}\n",
+      "bytes_per_grain={:.1f} rss_bytes_per_grain={:.1f} trimmed_rss_bytes_per_grain={:.1f} "
+      "peak_rss_bytes_per_grain={:.1f} grains_left={} rebuilds={} listed_pairs={} contacts={}\n",
       threads, n0, steps, seconds, static_cast<double>(n0) * steps / seconds,
       static_cast<double>(e.allocated_bytes()) / static_cast<double>(e.size()),
-      1024.0 * static_cast<double>(rss_after - rss_before) / static_cast<double>(n0), e.size(),
+      per_grain(rss_after - rss_before), per_grain(rss_trimmed - rss_before),
+      per_grain(std::max(peak_after, rss_before) - std::max(peak_before, rss_before)), e.size(),
       e.list_rebuilds(), e.listed_pairs(), e.contact_count());
   return 0;
 }
