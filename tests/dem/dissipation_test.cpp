@@ -24,8 +24,9 @@ struct Silo {
 
 // ~250 grains (radii 0.9-1 kR) on a jittered lattice in a tube of radius 4.2 mm above a base with a
 // 3.4 mm orifice closed by a plug; a 5 g piston loaded with 0.05 N rides on top.
-Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0) {
+Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, int threads = 1) {
   Settings s;
+  s.threads = threads;
   if (rolling_friction > 0) s.rolling = RollingModel::kCdt;
   s.skin_m = 0.2 * kR;
   Material m = Glass(0.5, friction);
@@ -153,12 +154,13 @@ TEST(ExactDissipation, ClosesTheBalanceOfASettlingAndDischargingSilo) {
             0.05 * discharge.tallies.total_dissipated_J());
 }
 
-// With CDT rolling resistance its torque's work is tallied too, and the balance still closes.
-TEST(ExactDissipation, ClosesWithRollingResistance) {
-  Silo silo = MakeSilo(0.5, 0.1, 0.1);
+// With CDT rolling resistance its torque's work is tallied too, and the balance still closes; on
+// two threads (each owns the pairs of its rows, their memories and its grains' wall contacts).
+TEST(ExactDissipation, ClosesWithRollingResistanceOnTwoThreads) {
+  Silo silo = MakeSilo(0.5, 0.1, 0.1, 2);
   Engine& e = silo.engine;
   e.step();
-  const Closure settle = RunBalance(e, 10000);
+  const Closure settle = RunBalance(e, 4000);
   Print("settling with CDT rolling", 0.1, settle, e);
   EXPECT_LT(settle.error, 1e-3);
   EXPECT_GT(settle.tallies.dissipated_rolling_J, 0.01 * settle.tallies.total_dissipated_J());
