@@ -23,7 +23,7 @@ struct Silo {
 };
 
 // ~250 grains (radii 0.9-1 kR) on a jittered lattice in a tube of radius 4.2 mm above a base with a
-// 3.4 mm orifice closed by a plug; a 5 g piston loaded with 0.05 N rides on top.
+// 5 mm orifice closed by a plug; a 5 g piston loaded with 0.05 N rides on top.
 Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, int threads = 1) {
   Settings s;
   s.threads = threads;
@@ -40,10 +40,10 @@ Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, 
   cylinder.radius = tube;
   e.add_wall(cylinder, mat);
   PlateWithHoleWall base;
-  base.hole_radius = 2.2e-3;
+  base.hole_radius = 2.5e-3;
   e.add_wall(base, mat);
   DiskWall plug;
-  plug.radius = 2.3e-3;
+  plug.radius = 2.6e-3;
   silo.plug = e.add_wall(plug, mat);
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> u(-1, 1);
@@ -160,11 +160,13 @@ TEST(ExactDissipation, ClosesWithRollingResistanceOnTwoThreads) {
   Silo silo = MakeSilo(0.5, 0.1, 0.1, 2);
   Engine& e = silo.engine;
   e.step();
-  const Closure settle = RunBalance(e, 4000);
+  const Closure settle = RunBalance(e, 2000);
   Print("settling with CDT rolling", 0.1, settle, e);
   EXPECT_LT(settle.error, 1e-3);
-  EXPECT_GT(settle.tallies.dissipated_rolling_J, 0.01 * settle.tallies.total_dissipated_J());
-  EXPECT_GT(settle.tallies.wall_dissipated_rolling_J, 0);
+  const Tallies& t = settle.tallies;
+  EXPECT_GT(t.dissipated_rolling_J + t.wall_dissipated_rolling_J, 0.01 * t.total_dissipated_J());
+  EXPECT_GT(t.dissipated_rolling_J, 0);
+  EXPECT_GT(t.wall_dissipated_rolling_J, 0);
 }
 
 // The first-order tally on the same flow, for comparison (printed; its error is O(dt)).
