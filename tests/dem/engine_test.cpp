@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <set>
@@ -32,11 +33,12 @@ TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(1000
 // grains collapses into a pile under 10 g. `friction` 0: normal damping only; 0.5: plus the
 // tangential spring, its damping and Coulomb sliding. Returns (energy lost) / (energy tallied as
 // dissipated).
-double EnergyBalance(double friction, Tallies* out) {
+double EnergyBalance(double friction, Tallies* out, TallyMode mode = TallyMode::kPower,
+                     double dt_fraction = 0.025) {
   Settings s;
   s.skin_m = 0.2 * kR;
   const Material m = Glass(0.6, friction);
-  s.dt_s = 0.025 * RayleighTime(m, 0.8 * kR, kRho);
+  s.dt_s = dt_fraction * RayleighTime(m, 0.8 * kR, kRho);
   s.expected_impact_speed_m_s = 3.0;
   Engine e(s);
   const int mat = e.add_material(m);
@@ -45,15 +47,17 @@ double EnergyBalance(double friction, Tallies* out) {
   AddBox(e, mat, n_side * a);
   AddLatticeGrains(e, n_side, a, 0.3, 3);
   e.set_gravity({0, 0, -100.0});
-  e.enable_tallies(true);
+  e.enable_tallies(true, mode);
   e.step();
   e.reset_tallies();
   auto total = [&] {
-    return e.kinetic_energy_J() + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
+    const double kinetic =
+        mode == TallyMode::kExact ? e.verlet_kinetic_energy_J() : e.kinetic_energy_J();
+    return kinetic + e.gravitational_potential_J() + e.tallies().elastic_normal_J +
            e.tallies().elastic_tangential_J;
   };
   const double e0 = total();
-  e.run(30000);
+  e.run(static_cast<std::uint64_t>(30000 * 0.025 / dt_fraction));
   *out = e.tallies();
   EXPECT_GT(e.tallies().total_dissipated_J(), 0.5 * (e0 - total()));
   return (e0 - total()) / e.tallies().total_dissipated_J();
@@ -77,6 +81,87 @@ TEST(Energy, TalliesCloseTheEnergyBalance) {
   EXPECT_GT(t.dissipated_sliding_J, 0);
   EXPECT_GT(t.dissipated_tangential_J, 0);
   std::printf("energy balance with friction: lost / tallied = %.4f\n", with_friction);
+}
+
+// The exact tally on the same collapse: what is lost equals what is tallied up to the trapezoid
+// rule's error on the Hertz potential, O(dt^2) (measured 6e-5 at 0.025 T_R and 9.7e-4 at 0.1 T_R
+// without friction, 3e-5 and 4.9e-4 with; the first-order tally: 1 % at 0.025 T_R). The bars:
+// 2e-4 at 0.025 T_R, and the error growing as dt^2 (x16 for 4x dt, within a factor 2), which a
+// first-order term (x4) would break.
+TEST(Energy, ExactTalliesCloseTheBalanceInAClosedBox) {
+  for (double friction : {0.0, 0.5}) {
+    double error[2];
+    const double fractions[2] = {0.025, 0.1};
+    for (int k = 0; k < 2; ++k) {
+      Tallies t;
+      error[k] = std::abs(EnergyBalance(friction, &t, TallyMode::kExact, fractions[k]) - 1);
+      std::printf(
+          "exact tally, mu %.1f, dt %.3f T_R: |lost / tallied - 1| = %.2e (spring %+.2e, "
+          "sliding %.2e of the dissipation)\n",
+          friction, fractions[k], error[k],
+          (t.dissipated_spring_J + t.wall_dissipated_spring_J) / t.total_dissipated_J(),
+          (t.dissipated_sliding_J + t.wall_dissipated_sliding_J) / t.total_dissipated_J());
+      if (friction == 0) {
+        EXPECT_EQ(t.dissipated_sliding_J + t.dissipated_spring_J, 0);
+      } else {
+        EXPECT_GT(t.dissipated_sliding_J, 0);
+        EXPECT_GT(t.dissipated_tangential_J, 0);
+      }
+    }
+    EXPECT_LT(error[0], 2e-4) << "mu " << friction;
+    EXPECT_GT(error[1] / error[0], 8) << "mu " << friction;
+    EXPECT_LT(error[1] / error[0], 32) << "mu " << friction;
+  }
+}
+
+// The production pair kernel (batched, vectorised; used without tallies and rolling) computes the
+// same law as the reference one the tallies use (law::Interact): on a dense, compressed, spinning
+// packing the forces and torques after a few steps agree to rounding (1e-9 of the largest, far
+// below any physical difference: a wrong sign, lever arm or clamp changes them at order one).
+// With a second material present the mixed-constants variant runs; it must agree too.
+TEST(PairKernel, BatchedEqualsReferenceLaw) {
+  for (bool mixed : {false, true}) {
+    auto make = [&](bool tallies) {
+      Settings s;
+      s.skin_m = 0.3 * kR;
+      const Material m = Glass(0.7, 0.4);
+      s.dt_s = 0.1 * RayleighTime(m, 0.8 * kR, kRho);
+      s.expected_impact_speed_m_s = 2.0;
+      s.max_overlap_fraction = 0.5;
+      auto e = std::make_unique<Engine>(s);
+      const int mat = e->add_material(m);
+      if (mixed) e->add_material(Glass(0.5, 0.8));
+      AddBox(*e, mat, 8 * 1.75 * kR);
+      AddLatticeGrains(*e, 8, 1.75 * kR, 0.5, 5);  // radii 0.8-1 R: most neighbours overlap
+      std::mt19937 rng(3);
+      std::uniform_real_distribution<double> u(-1, 1);
+      for (std::size_t i = 0; i < e->size(); ++i)
+        e->set_velocity(i, e->velocities()[i], {2000 * u(rng), 2000 * u(rng), 2000 * u(rng)});
+      e->enable_tallies(tallies);
+      return e;
+    };
+    auto plain = make(false), reference = make(true);
+    for (int k = 0; k < 20; ++k) plain->step(), reference->step();
+    double f_max = 0, t_max = 0, df = 0, dt = 0;
+    for (std::size_t i = 0; i < plain->size(); ++i) {
+      ASSERT_EQ(plain->ids()[i], reference->ids()[i]);
+      f_max = std::max(f_max, Norm(reference->forces()[i]));
+      df = std::max(df, Norm(plain->forces()[i] - reference->forces()[i]));
+    }
+    const auto w_plain = plain->angular_velocities(), w_ref = reference->angular_velocities();
+    for (std::size_t i = 0; i < plain->size(); ++i) {
+      t_max = std::max(t_max, Norm(w_ref[i]));
+      dt = std::max(dt, Norm(w_plain[i] - w_ref[i]));
+    }
+    EXPECT_GT(reference->contact_count(), plain->size()) << "the packing should be compressed";
+    EXPECT_GT(reference->tallies().dissipated_sliding_J, 0) << "some contacts should slide";
+    EXPECT_GT(reference->tallies().dissipated_tangential_J, 0) << "some should stick";
+    EXPECT_LT(df, 1e-9 * f_max) << "mixed " << mixed;
+    EXPECT_LT(dt, 1e-9 * t_max) << "mixed " << mixed;
+    std::printf(
+        "batched vs reference kernel (mixed %d): |df| / f_max = %.1e, |dw| / w_max = %.1e\n", mixed,
+        df / f_max, dt / t_max);
+  }
 }
 
 using PairSet = std::set<std::pair<GrainId, GrainId>>;
