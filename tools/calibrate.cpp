@@ -24,6 +24,7 @@ struct CalibrateArgs {
   std::string scene;
   std::string fit = "friction,young";
   std::string bounds;
+  std::string start;
   std::string output;
   std::string cache;     // default: <output>.cache.jsonl
   std::string work_dir;  // default: <output>.replays
@@ -45,7 +46,7 @@ int RunCalibrate(const CalibrateArgs& a) {
       measured.push_back(std::move(run));
     }
   calib::CalibrationOptions options;
-  options.parameters = calib::ParseParameters(a.fit, a.bounds, model);
+  options.parameters = calib::ParseParameters(a.fit, a.bounds, model, a.start);
   options.jobs = a.jobs;
   options.max_iterations = a.max_iterations;
   options.cache_file = a.cache.empty() ? a.output + ".cache.jsonl" : a.cache;
@@ -87,6 +88,7 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
   cmd.add_option("--fit", a->fit, "parameters: friction, wall_friction, restitution, young")
       ->capture_default_str();
   cmd.add_option("--bounds", a->bounds, "NAME=LOWER:UPPER,... (defaults per parameter)");
+  cmd.add_option("--start", a->start, "NAME=VALUE,... (default: the scene's own values)");
   cmd.add_option("-o,--output", a->output, "CALIB.h5")->required();
   cmd.add_option("--cache", a->cache, "evaluation cache (default OUTPUT.cache.jsonl)");
   cmd.add_option("--work-dir", a->work_dir,
@@ -109,6 +111,8 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
       "  silotwin calibrate --measured ow30.h5 ow60.h5 --scene forced_small.toml -o CALIB.h5\n"
       "  silotwin calibrate --measured run.h5 --scene s.toml --fit friction "
       "--bounds friction=0.2:1.0 -o CALIB.h5\n"
+      "  silotwin calibrate --measured run.h5 --scene s.toml --start friction=0.3,young=2.1e8 "
+      "-o CALIB.h5\n"
       "A restarted calibration with the same -o reuses every replay in OUTPUT.cache.jsonl.\n"
       "Parameters the data cannot determine are reported as such, with the flat direction.");
   return [a]() { return RunCalibrate(*a); };

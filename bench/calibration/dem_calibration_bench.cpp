@@ -1,8 +1,11 @@
 // The DEM calibration's cost in replays and its accuracy, against the replay noise: the number
 // that decides how long a real calibration takes (replays x seconds per replay / jobs).
 //   build-X/bin/calibration_bench
-// Counters per noise level (relative sd of a replay's Q samples, in per cent): replays run,
-// evaluations, friction error |fit - truth| and its reported standard error, averaged over seeds.
+// Counters per noise level (relative sd of a replay's Q samples, in per cent), over the iterations
+// (one "measured" noise realisation each): replays run and evaluations (means), the friction's rms
+// error |fit - truth| and mean reported standard error, the rms of the pulls (fit - truth) / error
+// (1 for honest errors), and how often the stiffness was reported not identifiable.
+//   build-X/bin/calibration_bench --benchmark_format=json > calibration_bench.json
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -16,7 +19,7 @@ namespace {
 
 void BM_CalibrateFrictionAndStiffness(benchmark::State& state) {
   const double noise = static_cast<double>(state.range(0)) / 100;
-  double replays = 0, evaluations = 0, error = 0, std_error = 0, runs = 0;
+  double replays = 0, evaluations = 0, error_sq = 0, std_error = 0, pull_sq = 0, flat = 0, runs = 0;
   unsigned salt = 1;
   for (auto _ : state) {
     testing::ToyReplay model(testing::ExperimentToml(15), 0.3, 210e6);
@@ -30,21 +33,26 @@ void BM_CalibrateFrictionAndStiffness(benchmark::State& state) {
     const CalibrationResult r = Calibrate(model, measured, options);
     replays += r.numbers.at("replays_run");
     evaluations += r.numbers.at("evaluations");
-    error += std::abs(r.parameters[0].value - 0.5);
+    const double error = r.parameters[0].value - 0.5;
+    error_sq += error * error;
     std_error += r.parameters[0].std_error;
+    pull_sq += error * error / (r.parameters[0].std_error * r.parameters[0].std_error);
+    flat += r.parameters[1].identifiable ? 0 : 1;
     ++runs;
   }
   state.counters["replays"] = replays / runs;
   state.counters["evaluations"] = evaluations / runs;
-  state.counters["friction_abs_error"] = error / runs;
+  state.counters["friction_rms_error"] = std::sqrt(error_sq / runs);
   state.counters["friction_std_error"] = std_error / runs;
+  state.counters["friction_pull_rms"] = std::sqrt(pull_sq / runs);
+  state.counters["young_not_identified"] = flat / runs;
 }
 BENCHMARK(BM_CalibrateFrictionAndStiffness)
     ->Arg(1)
     ->Arg(2)
     ->Arg(5)
     ->Arg(10)
-    ->Iterations(10)
+    ->Iterations(20)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -11,18 +11,20 @@
 namespace silotwin::calib {
 
 std::size_t MeasuredTarget::residual_count(const ResidualOptions& o) const {
-  return (o.use_Q_of_h ? h_cell_mm.size() : 0) + (o.use_h_of_t ? h_cell_mm.size() : 0);
+  return (o.use_Q_of_h ? h_cell_mm.size() : 0) + (o.use_h_of_t ? h_cell_mm.size() : 0) +
+         (measured_P_bottom ? h_cell_mm.size() : 0);
 }
 
-CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells) {
+CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells,
+                         const std::string& column, const std::string& error_column) {
   const auto& t = run.at("t_s").values;
   const auto& h = run.at("h_mm").values;
-  const auto& q = run.at("Q_per_s").values;
-  const Column* q_err = run.find("Q_err_per_s");
+  const auto& q = run.at(column).values;
+  const Column* q_err = run.find(error_column);
   const double width = (h_top_mm - h_bottom_mm) / static_cast<double>(cells);
   std::vector<std::size_t> cell_of(run.rows(), cells);  // `cells` = outside
   CellMeans m;
-  m.Q.assign(cells, 0.0);
+  m.mean.assign(cells, 0.0);
   m.t_s.assign(cells, 0.0);
   m.samples.assign(cells, 0);
   std::vector<double> err_sum(cells, 0.0);
@@ -31,7 +33,7 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
     // Cell 0 at the top: the order in which a discharge passes them.
     const auto c = std::min(cells - 1, static_cast<std::size_t>((h_top_mm - h[i]) / width));
     cell_of[i] = c;
-    m.Q[c] += q[i];
+    m.mean[c] += q[i];
     m.t_s[c] += t[i];
     if (q_err) err_sum[c] += q_err->values[i];
     ++m.samples[c];
@@ -39,11 +41,11 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
   for (std::size_t c = 0; c < cells; ++c) {
     if (m.samples[c] == 0)
       throw RunError(
-          fmt::format("{}: no sample with h in {:.4g} .. {:.4g} mm: the run does not "
+          fmt::format("{}: no {} sample with h in {:.4g} .. {:.4g} mm: the run does not "
                       "cover the fitted window",
-                      run.name, h_top_mm - width * static_cast<double>(c + 1),
+                      run.name, column, h_top_mm - width * static_cast<double>(c + 1),
                       h_top_mm - width * static_cast<double>(c)));
-    m.Q[c] /= static_cast<double>(m.samples[c]);
+    m.mean[c] /= static_cast<double>(m.samples[c]);
     m.t_s[c] /= static_cast<double>(m.samples[c]);
   }
   // Scatter about the cell means and its lag-one autocorrelation, pooled over the window.
@@ -51,11 +53,11 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
   std::size_t n = 0, pairs = 0;
   for (std::size_t i = 0; i < run.rows(); ++i) {
     if (cell_of[i] == cells) continue;
-    const double d = q[i] - m.Q[cell_of[i]];
+    const double d = q[i] - m.mean[cell_of[i]];
     ss += d * d;
     ++n;
     if (i + 1 < run.rows() && cell_of[i + 1] == cell_of[i]) {
-      lag += d * (q[i + 1] - m.Q[cell_of[i]]);
+      lag += d * (q[i + 1] - m.mean[cell_of[i]]);
       ++pairs;
     }
   }
@@ -64,12 +66,12 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
       (pairs > 0 && ss > 0)
           ? std::clamp(lag / static_cast<double>(pairs) / (ss / static_cast<double>(n)), 0.0, 0.95)
           : 0.0;
-  m.Q_err.resize(cells);
+  m.error.resize(cells);
   for (std::size_t c = 0; c < cells; ++c) {
     const double n_eff = static_cast<double>(m.samples[c]) * (1 - rho) / (1 + rho);
     const double per_sample =
         q_err ? err_sum[c] / static_cast<double>(m.samples[c]) : std::sqrt(variance);
-    m.Q_err[c] = per_sample / std::sqrt(std::max(1.0, n_eff));
+    m.error[c] = per_sample / std::sqrt(std::max(1.0, n_eff));
   }
   return m;
 }
@@ -110,11 +112,26 @@ MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options) {
     throw InputError(fmt::format("{} (use fewer cells)", e.what()));
   }
   for (std::size_t c = 0; c < options.h_cells; ++c)
-    if (!(target.measured.Q_err[c] > 0))
+    if (!(target.measured.error[c] > 0))
       throw InputError(
           fmt::format("{}: Q has no scatter and no Q_err_per_s column near h = {:.4g} "
                       "mm: its error is unknown",
                       measured.name, target.h_cell_mm[c]));
+  if (options.use_P_bottom && measured.find("P_bottom_Pa")) {
+    try {
+      target.measured_P_bottom = MeansOverCells(measured, target.h_bottom_mm, target.h_top_mm,
+                                                options.h_cells, "P_bottom_Pa", "P_bottom_err_Pa");
+    } catch (const RunError& e) {
+      throw InputError(fmt::format("{} (use fewer cells)", e.what()));
+    }
+    for (std::size_t c = 0; c < options.h_cells; ++c)
+      if (!(target.measured_P_bottom->error[c] > 0))
+        throw InputError(fmt::format(
+            "{}: P_bottom_Pa has no scatter and no P_bottom_err_Pa column near h = {:.4g} mm: "
+            "its error is unknown",
+            measured.name, target.h_cell_mm[c]));
+    target.sim_P_err.assign(options.h_cells, 0.0);
+  }
   if (options.use_h_of_t) {
     if (const Column* h_err = measured.find("h_err_mm")) {
       double s = 0;
@@ -136,6 +153,21 @@ MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options) {
   return target;
 }
 
+void SetReplayNoise(MeasuredTarget& target, const Run& replay) {
+  const std::size_t cells = target.h_cell_mm.size();
+  target.sim_Q_err = MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, cells).error;
+  if (target.measured_P_bottom) {
+    if (!replay.find("P_bottom_Pa"))
+      throw RunError(
+          fmt::format("{}: the replay has no P_bottom_Pa to compare with the measured "
+                      "bottom pressure",
+                      replay.name));
+    target.sim_P_err = MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, cells,
+                                      "P_bottom_Pa", "P_bottom_err_Pa")
+                           .error;
+  }
+}
+
 std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
                                       const ResidualOptions& options) {
   const std::size_t cells = target.h_cell_mm.size();
@@ -144,17 +176,26 @@ std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& s
   r.reserve(target.residual_count(options));
   if (options.use_Q_of_h)
     for (std::size_t c = 0; c < cells; ++c)
-      r.push_back((sim.Q[c] - target.measured.Q[c]) /
-                  std::hypot(target.measured.Q_err[c], target.sim_Q_err[c]));
+      r.push_back((sim.mean[c] - target.measured.mean[c]) /
+                  std::hypot(target.measured.error[c], target.sim_Q_err[c]));
   if (options.use_h_of_t) {
     // Time since the first cell; an error dh in h is dh / v in time, v = Q / (grains per mm).
     const double grains_per_mm = target.condition.experiment.grains_per_mm();
     for (std::size_t c = 0; c < cells; ++c) {
       const double dt_meas = target.measured.t_s[c] - target.measured.t_s[0];
       const double dt_sim = sim.t_s[c] - sim.t_s[0];
-      const double v_mm_s = target.measured.Q[c] / grains_per_mm;
+      const double v_mm_s = target.measured.mean[c] / grains_per_mm;
       r.push_back((dt_sim - dt_meas) * v_mm_s / (std::sqrt(2.0) * target.h_err_mm));
     }
+  }
+  if (const auto& measured_P = target.measured_P_bottom) {
+    if (!simulated.find("P_bottom_Pa"))
+      throw RunError(fmt::format("{}: the replay has no P_bottom_Pa", simulated.name));
+    const CellMeans p = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells,
+                                       "P_bottom_Pa", "P_bottom_err_Pa");
+    for (std::size_t c = 0; c < cells; ++c)
+      r.push_back((p.mean[c] - measured_P->mean[c]) /
+                  std::hypot(measured_P->error[c], target.sim_P_err[c]));
   }
   return r;
 }

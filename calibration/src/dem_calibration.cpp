@@ -62,7 +62,7 @@ double ParseNumber(const std::string& text, const std::string& where) {
     if (used == text.size() && std::isfinite(v)) return v;
   } catch (const std::exception&) {
   }
-  throw InputError(fmt::format("--bounds {}: '{}' is not a number", where, text));
+  throw InputError(fmt::format("{}: '{}' is not a number", where, text));
 }
 
 void CheckSpec(const ParameterSpec& p) {
@@ -84,7 +84,7 @@ void CheckSpec(const ParameterSpec& p) {
 }  // namespace
 
 std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const std::string& bounds,
-                                           const ReplayModel& model) {
+                                           const ReplayModel& model, const std::string& starts) {
   std::vector<ParameterSpec> specs;
   std::set<std::string> seen;
   for (const auto& name : Split(fit_list, ',')) {
@@ -107,8 +107,20 @@ std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const st
         std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
     if (it == specs.end())
       throw InputError(fmt::format("--bounds: '{}' is not a fitted parameter", name));
-    it->lower = ParseNumber(item.substr(eq + 1, colon - eq - 1), name);
-    it->upper = ParseNumber(item.substr(colon + 1), name);
+    it->lower = ParseNumber(item.substr(eq + 1, colon - eq - 1), "--bounds " + name);
+    it->upper = ParseNumber(item.substr(colon + 1), "--bounds " + name);
+  }
+  for (const auto& item : Split(starts, ',')) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos)
+      throw InputError(fmt::format("--start: '{}' is not NAME=VALUE", item));
+    std::string name = item.substr(0, eq);
+    if (name == "young") name = "young_modulus_Pa";
+    auto it =
+        std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
+    if (it == specs.end())
+      throw InputError(fmt::format("--start: '{}' is not a fitted parameter", name));
+    it->start = ParseNumber(item.substr(eq + 1), "--start " + name);
   }
   for (const auto& p : specs) CheckSpec(p);
   return specs;
@@ -495,10 +507,11 @@ class IterationCounter : public ceres::IterationCallback {
 // A local model of every residual, r(u) = a + G (u - u0) + diagonal curvature, fitted by least
 // squares to the successful replays within one stencil step of u0.
 struct ResponseSurface {
-  Eigen::VectorXd a;            // residuals at u0
-  Eigen::MatrixXd G;            // m x n, per unit of u
-  Eigen::MatrixXd information;  // G^T G less the part the replay noise in G contributes
-  Eigen::MatrixXd meat;         // G^T V G, V the variance of a
+  Eigen::VectorXd a;                // residuals at u0
+  Eigen::MatrixXd G;                // m x n, per unit of u
+  Eigen::MatrixXd information;      // G^T G less the part the replay noise in G contributes
+  Eigen::MatrixXd raw_information;  // G^T G as fitted, the noise's part included
+  Eigen::MatrixXd meat;             // G^T V G, V the variance of a
   std::size_t points = 0;
 
   // The Gauss-Newton step to the surface's minimum, within a stencil step and the bounds, taken
@@ -587,6 +600,7 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
   const Eigen::MatrixXd slope_cov =
       inv_steps.asDiagonal() * XtX_inv.block(1, 1, n, n) * inv_steps.asDiagonal();
   s.information = s.G.transpose() * s.G;
+  s.raw_information = s.information;
   s.meat = Eigen::MatrixXd::Zero(n, n);
   double noise_sq = 0;
   for (Eigen::Index j = 0; j < m; ++j) {
@@ -641,9 +655,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
       throw RunError(fmt::format("the replay at the start point failed: {}", start.front().error));
     for (std::size_t c = 0; c < targets.size(); ++c) {
       try {
-        targets[c].sim_Q_err = MeansOverCells(start.front().replays[c], targets[c].h_bottom_mm,
-                                              targets[c].h_top_mm, targets[c].h_cell_mm.size())
-                                   .Q_err;
+        SetReplayNoise(targets[c], start.front().replays[c]);
       } catch (const RunError& e) {
         throw RunError(fmt::format("the replay at the start point: {}", e.what()));
       }
@@ -652,9 +664,11 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   std::vector<double> noise;  // replay noise of each residual in weighted units (Q(h) part)
   for (const auto& t : targets) {
     for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_Q_of_h; ++c)
-      noise.push_back(t.sim_Q_err[c] / std::hypot(t.measured.Q_err[c], t.sim_Q_err[c]));
+      noise.push_back(t.sim_Q_err[c] / std::hypot(t.measured.error[c], t.sim_Q_err[c]));
     for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_h_of_t; ++c)
       noise.push_back(0.0);
+    for (std::size_t c = 0; c < t.h_cell_mm.size() && t.measured_P_bottom; ++c)
+      noise.push_back(t.sim_P_err[c] / std::hypot(t.measured_P_bottom->error[c], t.sim_P_err[c]));
   }
   const std::size_t m = noise.size();
 
@@ -730,9 +744,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   const double lambda_max = std::max(lambda.maxCoeff(), 0.0);
   const auto N = static_cast<Eigen::Index>(n);
   // Directions with information at all, and those determined to better than one resolution unit.
-  // An identifiable parameter's error is conditional on the undetermined directions (so that a
-  // free stiffness does not leak its unbounded variance into a well-measured friction).
-  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N), Hz_pinv_determined = Hz_pinv;
+  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N);
   std::vector<bool> informative(n), determined(n);
   for (Eigen::Index k = 0; k < N; ++k) {
     const auto kk = static_cast<std::size_t>(k);
@@ -740,16 +752,47 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     determined[kk] = lambda(k) > 1;
     const Eigen::MatrixXd outer = V.col(k) * V.col(k).transpose() / lambda(k);
     if (informative[kk]) Hz_pinv += outer;
-    if (determined[kk]) Hz_pinv_determined += outer;
   }
   const Eigen::MatrixXd cov_z = Hz_pinv * Mz * Hz_pinv;
-  const Eigen::MatrixXd cov_z_determined = Hz_pinv_determined * Mz * Hz_pinv_determined;
-  std::vector<bool> along_flat(n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (Eigen::Index k = 0; k < N; ++k)
-      if (!determined[static_cast<std::size_t>(k)] &&
-          std::abs(V(static_cast<Eigen::Index>(i), k)) > 0.3)
-        along_flat[i] = true;
+  // The error of every parameter is marginal over the directions the data leave undetermined: a
+  // free stiffness ends anywhere the data allow, and the friction that compensates it moves with
+  // it. Along such a direction k the data allow the variance the sandwich gives (unbounded without
+  // information), the bounds at most that of a uniform spread over the box's extent L_k along it
+  // (L_k^2 / 12, a flat prior); the smaller of the two is kept, the direction's correlations with
+  // the others scaled alike. Conditioning on the undetermined direction instead (the error as if
+  // it were known) gave friction pulls of rms 1.7-2.0 on the toy replay; the bounds alone (a
+  // flat prior over 1e5 .. 1e11 Pa) 0.49.
+  Eigen::VectorXd half_width(N);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& p = options.parameters[i];
+    half_width(static_cast<Eigen::Index>(i)) =
+        (ToInternal(p, p.upper) - ToInternal(p, p.lower)) / (2 * p.resolution);
+  }
+  const Eigen::MatrixXd Hz_raw =
+      resolution.asDiagonal() * surface.raw_information * resolution.asDiagonal();
+  Eigen::MatrixXd cov_eig = V.transpose() * cov_z * V;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    if (determined[static_cast<std::size_t>(k)]) continue;
+    double extent = INFINITY;
+    for (Eigen::Index i = 0; i < N; ++i)
+      if (std::abs(V(i, k)) > 1e-12)
+        extent = std::min(extent, 2 * half_width(i) / std::abs(V(i, k)));
+    const double prior = extent * extent / 12;
+    // What the data allow: the sandwich's variance where the direction has information beyond the
+    // replay noise; where it has none, the slope as fitted (noise included) is all the data say,
+    // and 1 / (v^T G^T G v) is the spread over which the measured cost rises by a half.
+    const double raw = V.col(k).dot(Hz_raw * V.col(k));
+    const double data = informative[static_cast<std::size_t>(k)] ? cov_eig(k, k)
+                        : raw > 0                                ? 1 / raw
+                                                                 : INFINITY;
+    const double kept = std::min(data, prior);
+    const double scale =
+        cov_eig(k, k) > 0 && std::isfinite(cov_eig(k, k)) ? std::sqrt(kept / cov_eig(k, k)) : 0.0;
+    cov_eig.row(k) *= scale;
+    cov_eig.col(k) *= scale;
+    cov_eig(k, k) = kept;
+  }
+  const Eigen::MatrixXd cov_z_marginal = V * cov_eig * V.transpose();
 
   CalibrationResult result;
   for (std::size_t i = 0; i < n; ++i) {
@@ -762,14 +805,12 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     fp.lower = spec.lower;
     fp.upper = spec.upper;
     fp.value = ToPhysical(spec, u[i]);
-    // Along a direction without information the variance has no bound; a parameter that is only a
-    // small part of such a direction keeps its error conditional on the undetermined one.
+    // A parameter that is a large part of a direction without information has no error the data
+    // bound: it is reported as not determined, not with the bounds' spread.
     bool unbounded = false;
     for (Eigen::Index k = 0; k < N; ++k)
       if (!informative[static_cast<std::size_t>(k)] && std::abs(V(ii, k)) > 0.3) unbounded = true;
-    const double sz = unbounded       ? INFINITY
-                      : along_flat[i] ? std::sqrt(std::max(cov_z(ii, ii), 0.0))
-                                      : std::sqrt(std::max(cov_z_determined(ii, ii), 0.0));
+    const double sz = unbounded ? INFINITY : std::sqrt(std::max(cov_z_marginal(ii, ii), 0.0));
     const double sigma_u = sz * resolution(ii);
     fp.std_error = spec.scale == ParameterScale::kLog ? fp.value * sigma_u : sigma_u;
     std::string why;
@@ -803,12 +844,12 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = 0; j < n; ++j) {
       const auto ii = static_cast<Eigen::Index>(i), jj = static_cast<Eigen::Index>(j);
-      const double d = std::sqrt(cov_z_determined(ii, ii) * cov_z_determined(jj, jj));
+      const double d = std::sqrt(cov_z_marginal(ii, ii) * cov_z_marginal(jj, jj));
       const bool defined =
           result.parameters[i].identifiable && result.parameters[j].identifiable && d > 0;
       // Undefined (NaN) where either parameter is not identifiable.
       result.correlation[i * n + j] = i == j ? 1.0
-                                             : (defined ? cov_z_determined(ii, jj) / d
+                                             : (defined ? cov_z_marginal(ii, jj) / d
                                                         : std::numeric_limits<double>::quiet_NaN());
     }
 
@@ -828,8 +869,9 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     rr.rms = std::sqrt(ss / static_cast<double>(count));
     const CellMeans sim =
         MeansOverCells(callback.centre().replays[c], t.h_bottom_mm, t.h_top_mm, t.h_cell_mm.size());
-    for (std::size_t k = 0; k < sim.Q.size(); ++k)
-      rr.max_rel = std::max(rr.max_rel, std::abs(sim.Q[k] - t.measured.Q[k]) / t.measured.Q[k]);
+    for (std::size_t k = 0; k < sim.mean.size(); ++k)
+      rr.max_rel =
+          std::max(rr.max_rel, std::abs(sim.mean[k] - t.measured.mean[k]) / t.measured.mean[k]);
     result.residuals.push_back(rr);
     offset += count;
     std::string file = "measured_" + t.run + "_experiment.toml";

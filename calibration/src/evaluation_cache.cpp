@@ -13,7 +13,8 @@ namespace silotwin::calib {
 
 namespace {
 
-const char* const kColumns[] = {"t_s", "h_mm", "Q_per_s", "Q_err_per_s"};
+const char* const kColumns[] = {"t_s",         "h_mm",        "Q_per_s",
+                                "Q_err_per_s", "P_bottom_Pa", "P_bottom_err_Pa"};
 
 // FNV-1a, 64 bit: stable across compilers and runs, unlike std::hash, so a cache outlives a
 // rebuild.

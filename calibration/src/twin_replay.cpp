@@ -52,13 +52,16 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
   for (std::size_t i = 0; i < names.size(); ++i) *MaterialField(s, names[i]) = values[i];
   s.piston.present = condition.piston_present;
   s.piston.overweight_g = condition.overweight_g;
-  if (stop.max_time_s > 0) s.run.duration_s = std::min(s.run.duration_s, stop.max_time_s);
+  // The calibration's limit replaces the scene's: a replay at other parameters may flow slower
+  // than the measured run did, and must still reach the bottom of the window.
+  if (stop.max_time_s > 0) s.run.duration_s = stop.max_time_s;
   s.snapshots.interval_s = 0;
   s.run.threads = 1;  // the calibration runs replays in parallel instead
   twin::SimulateOptions options;
   options.output = work_dir_ / fmt::format("replay_{}_{}.h5", ::getpid(), ++counter_);
   options.packing_cache = work_dir_ / "packings";
   options.progress = false;
+  if (stop.h_below_mm > 0) options.stop_below_h_mm = stop.h_below_mm;
   const twin::SimulateSummary summary = twin::Simulate(s, options);
   if (!summary.finished)
     throw RunError(fmt::format("replay of {} stopped before its end: {}", condition.name,

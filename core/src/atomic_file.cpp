@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <fstream>
 
 #include <fmt/format.h>
@@ -13,7 +14,8 @@ namespace silotwin {
 
 std::filesystem::path TempPathFor(const std::filesystem::path& path) {
   std::filesystem::path temp = path;
-  temp += fmt::format(".tmp-{}", static_cast<long>(getpid()));
+  static std::atomic<unsigned long> calls{0};
+  temp += fmt::format(".tmp-{}-{}", static_cast<long>(getpid()), calls++);
   return temp;
 }
 

@@ -9,11 +9,14 @@ namespace silotwin::h5 {
 
 namespace {
 
-// HDF5 prints its own error stack to stderr by default; silotwin reports errors itself.
-struct SilenceHdf5 {
-  SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
-};
-const SilenceHdf5 kSilence;
+// HDF5 prints its own error stack to stderr by default; silotwin reports errors itself. The
+// thread-safe library keeps that setting per thread, so every thread that opens a file silences
+// its own (concurrent calibration replays; a Group closed after a strong file close is an error
+// HDF5 would print).
+void SilenceThisThread() {
+  thread_local const bool silenced = H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr) >= 0;
+  (void)silenced;
+}
 
 hid_t Check(hid_t id, const std::string& what) {
   if (id < 0) throw RunError(fmt::format("HDF5: {} failed", what));
@@ -313,6 +316,7 @@ std::optional<double> Group::double_attr(const std::string& key, const std::stri
 // --------------------------------------------------------------------------------------
 
 H5File H5File::Create(const std::filesystem::path& path) {
+  SilenceThisThread();
   H5File f;
   f.path_ = path;
   f.temp_path_ = TempPathFor(path);
@@ -327,6 +331,7 @@ H5File H5File::Create(const std::filesystem::path& path) {
 }
 
 H5File H5File::Open(const std::filesystem::path& path) {
+  SilenceThisThread();
   if (!std::filesystem::exists(path))
     throw InputError(fmt::format("{}: no such file", path.string()));
   if (H5Fis_hdf5(path.c_str()) <= 0)

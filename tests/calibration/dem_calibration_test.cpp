@@ -67,8 +67,7 @@ TEST(CurveResiduals, AreUnitScatterBetweenTwoRealisationsOfTheSameTruth) {
     const silotwin::Run replay =
         MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, salt + 100);
     MeasuredTarget target = MakeTarget(measured, {});
-    target.sim_Q_err =
-        MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, target.h_cell_mm.size()).Q_err;
+    SetReplayNoise(target, replay);
     const auto res = WeightedResiduals(target, replay, {});
     r.insert(r.end(), res.begin(), res.end());
   }
@@ -189,6 +188,12 @@ TEST(DemCalibration, RefusesBadInputs) {
   EXPECT_THROW(ParseParameters("friction,cohesion", "", model), InputError);
   EXPECT_THROW(ParseParameters("friction,friction", "", model), InputError);
   EXPECT_THROW(ParseParameters("young", "young=0:1e9", model), InputError);
+  // Starts: outside the bounds, malformed, or of a parameter not fitted.
+  EXPECT_THROW(ParseParameters("friction", "friction=0.2:0.9", model, "friction=0.1"), InputError);
+  EXPECT_THROW(ParseParameters("friction", "", model, "friction"), InputError);
+  EXPECT_THROW(ParseParameters("friction", "", model, "friction=abc"), InputError);
+  EXPECT_THROW(ParseParameters("friction", "", model, "young=1e8"), InputError);
+  EXPECT_EQ(ParseParameters("friction,young", "", model, "young=1e8")[1].start, 1e8);
   CalibrationOptions options = Options(model);
   options.parameters[0].lower = 0.35;
   EXPECT_THROW(Calibrate(model, runs, options), InputError);
@@ -202,6 +207,13 @@ TEST(DemCalibration, RefusesBadInputs) {
                           true};
   const std::vector<silotwin::Run> transient = {short_truth.Simulate(c, {}, {}, {0, 0})};
   EXPECT_THROW(Calibrate(model, transient, Options(model)), InputError);
+  // An empty run, and one without the experiment file it was measured with.
+  std::vector<silotwin::Run> empty = {runs[0]};
+  for (auto& column : empty[0].columns) column.values.clear();
+  EXPECT_THROW(Calibrate(model, empty, Options(model)), InputError);
+  std::vector<silotwin::Run> anonymous = {runs[0]};
+  anonymous[0].files.clear();
+  EXPECT_THROW(Calibrate(model, anonymous, Options(model)), InputError);
 }
 
 }  // namespace
@@ -211,16 +223,13 @@ namespace silotwin::calib {
 namespace {
 
 // Over 30 independent "measured" noise realisations, the friction pulls (fit - truth) / error.
-// Measured: rms pull 1.71, mean +0.95 in the Release build; 2.01, +1.33 in the ASan Debug build
-// (other noise realisations: the toy seeds its noise with the printed parameter values, which the
-// last bits of the search change). The scatter has about the right size, but a systematic
-// +0.003 (about 1 sigma) remains. Its cause is the undetermined stiffness: it ends away from the
-// truth, and the friction compensates its (small) effect on Q. The reported friction error is
-// conditional on the undetermined direction, so it does not include that. (A brute-force scan of
-// the cost with noise-free replays at the true stiffness has its minimum at 0.5001 on average
-// over 12 realisations (1 % noise); at 3x the stiffness, at 0.504 over 8 (2 % noise).) So the
-// test asserts the honesty it has (no pull beyond 7 — the ASan build's worst was 6.1 — and rms
-// below 2.5), not more: the friction error is too small by up to ~2x while stiffness is free.
+// The stiffness is free and undetermined (the toy's Q changes by 0.2 % per e-fold of it), and the
+// friction compensates what little it does, so the friction's error must be marginal over it:
+// conditional on the stiffness the pulls had rms 1.7 (Release) to 2.0 (ASan build, other noise
+// realisations: the toy seeds its noise with the printed parameter values, which the last bits of
+// the search change); with the stiffness spread over its bounds 0.49; with the spread the data
+// allow (dem_calibration.cpp) 1.06 in the Release build, mean +0.52. Bounds: 30 pulls estimate an
+// rms of 1 to about +-0.13, so [0.6, 1.5] is beyond 3 sigma either way; no single pull beyond 4.
 TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
   std::vector<double> pulls;
   for (unsigned salt = 1; salt <= 30; ++salt) {
@@ -230,7 +239,7 @@ TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
     const auto& mu = Param(r, "friction");
     ASSERT_TRUE(mu.identifiable) << "salt " << salt << ": " << mu.note;
     pulls.push_back((mu.value - kTrueFriction) / mu.std_error);
-    EXPECT_LT(std::abs(pulls.back()), 7.0) << "salt " << salt;
+    EXPECT_LT(std::abs(pulls.back()), 4.0) << "salt " << salt;
   }
   double ss = 0, sum = 0;
   for (double p : pulls) {
@@ -240,7 +249,8 @@ TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
   const double rms = std::sqrt(ss / static_cast<double>(pulls.size()));
   std::cout << "friction pulls over " << pulls.size() << " realisations: rms " << rms << ", mean "
             << sum / static_cast<double>(pulls.size()) << "\n";
-  EXPECT_LT(rms, 2.5);
+  EXPECT_GT(rms, 0.6);
+  EXPECT_LT(rms, 1.5);
 }
 
 }  // namespace

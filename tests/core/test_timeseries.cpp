@@ -92,7 +92,9 @@ TEST_F(TimeSeriesTest, Hdf5RoundTripIsLossless) {
   }
   EXPECT_EQ(back[0].at("Q_per_s").unit, "1/s");
   EXPECT_EQ(back[0].at("h_mm").unit, "mm");
-  EXPECT_FALSE(fs::exists(file.string() + ".tmp-" + std::to_string(getpid())));
+  for (const auto& entry : fs::directory_iterator(file.parent_path()))  // no temporary left
+    EXPECT_EQ(entry.path().string().find(file.filename().string() + ".tmp-"), std::string::npos)
+        << entry.path();
 }
 
 TEST_F(TimeSeriesTest, H5dumpReadsUnitsAndVerbatimFiles) {

@@ -391,6 +391,7 @@ class Simulation {
   std::string stop_reason_;
   std::uint64_t steps_this_run_ = 0;
   double particle_steps_ = 0;
+  double below_stop_h_since_s_ = -1;  // options' stop_below_h_mm: when h first fell below it
   Clock::time_point start_ = Clock::now();
 };
 
@@ -649,6 +650,14 @@ bool Simulation::stop_rule_met() {
   if (t >= s_.run.duration_s) {
     stop_reason_ = fmt::format("duration reached ({:g} s)", s_.run.duration_s);
     return true;
+  }
+  if (o_.stop_below_h_mm && !rec_.samples().empty() &&
+      rec_.samples().back().h_mm < *o_.stop_below_h_mm) {
+    if (below_stop_h_since_s_ < 0) below_stop_h_since_s_ = t;
+    if (t - below_stop_h_since_s_ >= 0.5 * s_.output.Q_window_s) {
+      stop_reason_ = fmt::format("h below {:g} mm for half a Q window", *o_.stop_below_h_mm);
+      return true;
+    }
   }
   switch (s_.run.until) {
     case StopRule::kTime:

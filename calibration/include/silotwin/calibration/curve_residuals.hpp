@@ -14,8 +14,13 @@
 // weighted by the error of h (h_err_mm column, else one camera pixel) over the local descent speed.
 // It is the integral of 1/Q(h), so using both double-counts the same information; Q(h) is the
 // default.
+//
+// Bottom pressure (where the measured run has a P_bottom_Pa column): the mean P_bottom in the same
+// h cells, with errors made the same way as Q's (P_bottom_err_Pa column, else the scatter). It
+// sees the friction through the wall's screening of the load, which Q sees only weakly.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -30,12 +35,13 @@ struct ResidualOptions {
   std::size_t h_cells = 20;
   bool use_Q_of_h = true;
   bool use_h_of_t = false;
+  bool use_P_bottom = true;  // where the measured run has P_bottom_Pa
 };
 
-// The mean of Q in each h cell and its standard error.
+// The mean of a column (Q_per_s unless told) in each h cell and its standard error.
 struct CellMeans {
-  std::vector<double> Q;
-  std::vector<double> Q_err;
+  std::vector<double> mean;
+  std::vector<double> error;
   std::vector<double> t_s;  // mean time in the cell, for h(t)
   std::vector<std::size_t> samples;
 };
@@ -46,23 +52,31 @@ struct MeasuredTarget {
   FlowWindow window;
   double h_top_mm = 0, h_bottom_mm = 0;
   std::vector<double> h_cell_mm;  // cell centres, top to bottom
-  CellMeans measured;
+  CellMeans measured;             // Q
+  std::optional<CellMeans> measured_P_bottom;
   double h_err_mm = 0;            // for h(t)
   std::vector<double> sim_Q_err;  // the simulation's own noise per cell (set from the start replay)
+  std::vector<double> sim_P_err;  // the same for P_bottom
   ReplayStop stop;                // a replay may stop once the window is covered
   std::size_t residual_count(const ResidualOptions& o) const;
 };
 
-// Cells means of a run over [h_bottom, h_top] with `cells` cells; RunError naming the run if a cell
-// holds no sample (the run does not cover the window). Needs t_s, h_mm and Q_per_s.
-CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells);
+// Cells means of a run's `column` over [h_bottom, h_top] with `cells` cells, each sample's error
+// from `error_column` where the run has it; RunError naming the run if a cell holds no sample (the
+// run does not cover the window). Needs t_s, h_mm and the column.
+CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells,
+                         const std::string& column = "Q_per_s",
+                         const std::string& error_column = "Q_err_per_s");
+
+// The start replay's own noise per cell, for Q and (if the target has it) P_bottom.
+void SetReplayNoise(MeasuredTarget& target, const Run& replay);
 
 // InputError naming the run for a missing experiment, an unusable window (empty, all transient) or
 // missing columns.
 MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options);
 
-// Weighted residuals (simulated - measured) / error, Q(h) first, then h(t). RunError if the
-// simulated run does not cover the window.
+// Weighted residuals (simulated - measured) / error: Q(h), then h(t), then P_bottom(h). RunError if
+// the simulated run does not cover the window.
 std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
                                       const ResidualOptions& options);
 

@@ -18,10 +18,12 @@
 //   an EvaluationCallback; each observation has a Huber loss at `huber_sigmas` standard errors, so
 //   a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
 //   fitted as least squares;
-// - identifiability comes from the eigen-decomposition of J^T J in coordinates scaled to each
-//   parameter's bounds: a parameter whose standard error spans more than `flat_fraction` of its
-//   range (or that lies along such a flat direction) is reported as not identifiable, with the
-//   direction.
+// - identifiability comes from the eigen-decomposition of the response surface's J^T J in
+//   coordinates scaled by each parameter's resolution: a parameter whose standard error exceeds its
+//   resolution (or that lies along such a flat direction) is reported as not identifiable, with
+//   the direction; every error is marginal over the undetermined directions (their spread the
+//   smaller of what the data and the bounds allow), so a free stiffness widens the friction it
+//   trades with.
 // Bad input (no measured runs, a run from another apparatus, unknown parameters, bounds that
 // exclude the start, unusable windows) is an InputError; a replay that fails at the start is a
 // RunError; a replay that fails later is recorded in the history and its step rejected.
@@ -57,11 +59,12 @@ struct ParameterSpec {
 // young_modulus_Pa (log; "young" is accepted as its short name). InputError for any other name.
 ParameterSpec KnownParameter(const std::string& name, double start);
 
-// From the CLI: "friction,young" and bounds "friction=0.1:1.0,young=1e6:1e9" (optional). Starts
-// are the model's own values. InputError for unknown names, malformed bounds, bounds that exclude
-// the start.
+// From the CLI: "friction,young", bounds "friction=0.1:1.0,young=1e6:1e9" (optional) and starts
+// "friction=0.3,young=2.1e8" (optional; else the model's own values). InputError for unknown
+// names, malformed bounds or starts, bounds that exclude the start.
 std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const std::string& bounds,
-                                           const ReplayModel& model);
+                                           const ReplayModel& model,
+                                           const std::string& starts = "");
 
 struct CalibrationOptions {
   std::vector<ParameterSpec> parameters;

@@ -3,7 +3,8 @@
 //
 // The file holds one JSON object per line: the key (a hash of the model's identity, the condition's
 // experiment, the stop rule and the parameter values to 17 digits), the parameters for humans, the
-// simulated run's t_s, h_mm and Q_per_s, and the wall time it took. Lines are appended and flushed
+// simulated run's t_s, h_mm, Q_per_s and P_bottom_Pa (with their errors where given), and the
+// wall time it took. Lines are appended and flushed
 // as evaluations finish, so an interrupted calibration loses at most the replays still running; a
 // torn last line is skipped on load. Thread-safe.
 #pragma once

@@ -3,8 +3,12 @@
 // twin::Simulate into a scratch file and read back. Settled packings go into a packing cache
 // folder, so that replays whose parameters do not change the settling share one packing (the twin
 // keys it by everything that determines it: a change of friction or stiffness re-settles).
-// ReplayStop: the twin stops by time, so a replay runs for the stop's max_time_s at most (capped by
-// the scene's own [run] duration_s); it has no stop at a given height. Snapshots are off.
+// ReplayStop: a replay stops once h has fallen below the stop's h_below_mm (half a Q window later,
+// so that Q there is complete), or at its max_time_s (which replaces the scene's own [run]
+// duration_s: a replay may flow slower than the measured run), or by the scene's own stop rule,
+// whichever comes first. Snapshots are off.
+// Safe for concurrent calls: each writes its own scratch file; twin::Simulate keeps no shared
+// mutable state (tested: two concurrent replays equal two sequential ones bit for bit).
 #pragma once
 
 #include <atomic>

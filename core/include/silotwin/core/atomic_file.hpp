@@ -7,7 +7,9 @@
 
 namespace silotwin {
 
-// "<path>.tmp-<pid>" in the same directory (rename must not cross file systems).
+// "<path>.tmp-<pid>-<n>" in the same directory (rename must not cross file systems), n unique per
+// call: two threads writing the same target (e.g. concurrent replays settling one packing) never
+// share a temporary file; the last rename wins, whole.
 std::filesystem::path TempPathFor(const std::filesystem::path& path);
 // fsyncs `temp` and renames it to `path`; RunError naming `path` on failure.
 void CommitTempFile(const std::filesystem::path& temp, const std::filesystem::path& path);

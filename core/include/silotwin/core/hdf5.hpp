@@ -3,7 +3,7 @@
 // it, so that they share conventions: datasets of doubles or int64, a "units" attribute on each
 // column, UTF-8 variable-length strings.
 //
-// Writes are atomic: H5File::Create writes to "<path>.tmp-<pid>" and commit() renames it into
+// Writes are atomic: H5File::Create writes to "<path>.tmp-<pid>-<n>" and commit() renames it into
 // place; a file that is never committed (an exception, a crash) is removed and the old file
 // survives.
 #pragma once

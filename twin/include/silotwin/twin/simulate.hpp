@@ -37,6 +37,9 @@ struct SimulateOptions {
   const std::atomic<bool>* interrupt = nullptr;  // polled every step: save state and stop
   // Behave as if interrupted once this much simulated time (fill included) has passed (tests).
   std::optional<double> interrupt_after_s;
+  // Stop (as finished) once h_mm has been below this for half a Q window, so that Q at that height
+  // is complete: a calibration needs a replay only down to its fitted window.
+  std::optional<double> stop_below_h_mm;
   bool progress = true;
 };
 
