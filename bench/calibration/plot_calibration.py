@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Calibration cost against parameter error (issue 8's study, calibration part).
 
-  build-X/bin/calibration_bench --benchmark_format=json > calibration_bench.json
+  build-X/bin/calibration_bench --benchmark_out=calibration_bench.json --benchmark_out_format=json
   bench/calibration/plot_calibration.py calibration_bench.json [TWIN_POINT] -o calibration_study.png
 
 TWIN_POINT (optional) is "replays,abs_error,std_error" of the real-twin synthetic-truth run
@@ -35,10 +35,12 @@ left.set_xlabel("replay noise: relative sd of a Q sample (%)")
 left.set_ylabel("replays per calibration (toy, 2 runs)")
 left.set_xscale("log")
 left.grid(True, alpha=0.3)
-right.plot([r[1] for r in rows], [r[2] for r in rows], "o-", label="toy: rms |friction - truth|")
-right.plot([r[1] for r in rows], [r[3] for r in rows], "s--", label="toy: mean reported sigma")
+right.plot([r[1] for r in rows], [r[2] for r in rows], "o", label="toy: rms |friction - truth|")
+right.plot([r[1] for r in rows], [r[3] for r in rows], "s", mfc="none",
+           label="toy: mean reported sigma")
 for r in rows:
-    right.annotate(f"{r[0]} %", (r[1], r[2]), textcoords="offset points", xytext=(4, 4))
+    right.annotate(f"{r[0]} % noise, pull rms {r[4]:.2f}", (r[1], r[2]), fontsize=7,
+                   textcoords="offset points", xytext=(4, 4))
 if args.twin_point:
     replays, err, sigma = (float(x) for x in args.twin_point.split(","))
     right.plot([replays], [err], "r*", markersize=12, label="real twin: |friction - truth|")
