@@ -62,7 +62,17 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
   options.packing_cache = work_dir_ / "packings";
   options.progress = false;
   if (stop.h_below_mm > 0) options.stop_below_h_mm = stop.h_below_mm;
-  const twin::SimulateSummary summary = twin::Simulate(s, options);
+  twin::SimulateSummary summary;
+  try {
+    summary = twin::Simulate(s, options);
+  } catch (...) {
+    // A failed replay (the watchdog, say) may leave its series and state behind for a look; a
+    // calibration records the failure and has no use for them.
+    std::error_code ec;
+    std::filesystem::remove(options.output, ec);
+    std::filesystem::remove(twin::ResumeFileFor(options.output), ec);
+    throw;
+  }
   if (!summary.finished)
     throw RunError(fmt::format("replay of {} stopped before its end: {}", condition.name,
                                summary.stop_reason));

@@ -121,11 +121,19 @@ TEST_F(TwinReplayTest, AReplayStopsOnceTheWindowIsCovered) {
 TEST_F(TwinReplayTest, AReplayTheTwinCannotFinishIsARunError) {
   const twin::Scene scene = LoadTestScene();
   const TwinReplay model(scene, dir_ / "work");
-  // Stiffness 1000x lower: under the load the overlaps exceed what the engine's watchdog allows,
-  // or the run is refused; either way an error the calibration records, never a crash.
+  // Stiffness 1000x lower (7 kPa used): the falling fill overlaps the grains by more than the
+  // engine's watchdog allows. The replay throws the twin's RunError, which the calibration records
+  // as a failed evaluation (dem_calibration_test.cpp), never a crash.
   const std::vector<std::string> names = {"young_modulus_Pa"};
   const std::vector<double> values = {70e3};
-  EXPECT_THROW(model.Simulate(Condition(scene, 30), names, values, {}), std::exception);
+  try {
+    (void)model.Simulate(Condition(scene, 30), names, values, {});
+    ADD_FAILURE() << "a replay at 7 kPa ran to its end";
+  } catch (const RunError& e) {
+    EXPECT_NE(std::string(e.what()).find("watchdog"), std::string::npos) << e.what();
+  }
+  for (const auto& entry : fs::directory_iterator(dir_ / "work"))  // nothing left but packings
+    EXPECT_EQ(entry.path().filename(), "packings") << entry.path();
 }
 
 }  // namespace
