@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -81,6 +82,44 @@ TEST(CurveResiduals, AreUnitScatterBetweenTwoRealisationsOfTheSameTruth) {
   EXPECT_NEAR(mean, 0.0, 0.3);
   EXPECT_GT(sd, 0.8);
   EXPECT_LT(sd, 1.25);
+}
+
+// A bottom pressure P = P0 (1 + h / 100 mm) with 3 % white noise, scaled by `scale`.
+void AddBottomPressure(silotwin::Run& run, double scale, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 0.03);
+  std::vector<double> p;
+  for (double h : run.at("h_mm").values)
+    p.push_back(scale * 2000.0 * (1 + h / 100) * (1 + normal(rng)));
+  run.add("P_bottom_Pa", p);
+}
+
+TEST(CurveResiduals, BottomPressureIsComparedWhereMeasured) {
+  silotwin::Run measured = MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, 1);
+  AddBottomPressure(measured, 1.0, 11);
+  MeasuredTarget target = MakeTarget(measured, {});
+  ASSERT_TRUE(target.measured_P_bottom.has_value());
+  EXPECT_EQ(target.residual_count({}), 40u);  // 20 cells of Q, 20 of P_bottom
+  // A replay at the same Q law whose pressure is 10 % high: its 20 pressure residuals sit at
+  // about 0.1 P / (the cells' error, ~0.03 P / sqrt(n) each) >> 1, while its Q residuals scatter
+  // about 0 with sd 1 (CurveResiduals.AreUnitScatter...).
+  silotwin::Run replay = MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, 2);
+  AddBottomPressure(replay, 1.1, 12);
+  SetReplayNoise(target, replay);
+  const auto r = WeightedResiduals(target, replay, {});
+  ASSERT_EQ(r.size(), 40u);
+  for (std::size_t i = 20; i < 40; ++i) EXPECT_GT(r[i], 5.0) << i;
+  double q_mean = 0;
+  for (std::size_t i = 0; i < 20; ++i) q_mean += r[i] / 20;
+  EXPECT_LT(std::abs(q_mean), 1.0);
+  // Asked not to, or without the column in the measured run, the pressure is not compared.
+  ResidualOptions without;
+  without.use_P_bottom = false;
+  EXPECT_EQ(MakeTarget(measured, without).residual_count(without), 20u);
+  // A replay without P_bottom_Pa cannot be compared with a measured pressure: a RunError.
+  const silotwin::Run bare = MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, 3);
+  EXPECT_THROW(SetReplayNoise(target, bare), RunError);
+  EXPECT_THROW(WeightedResiduals(target, bare, {}), RunError);
 }
 
 TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
@@ -228,8 +267,10 @@ namespace {
 // conditional on the stiffness the pulls had rms 1.7 (Release) to 2.0 (ASan build, other noise
 // realisations: the toy seeds its noise with the printed parameter values, which the last bits of
 // the search change); with the stiffness spread over its bounds 0.49; with the spread the data
-// allow (dem_calibration.cpp) 1.06 in the Release build, mean +0.52. Bounds: 30 pulls estimate an
-// rms of 1 to about +-0.13, so [0.6, 1.5] is beyond 3 sigma either way; no single pull beyond 4.
+// allow (dem_calibration.cpp) 1.06 (mean +0.52) and, after an unrelated change to this file that
+// moved the search's last bits, 1.32 (mean +0.66) in Release builds. Bounds: 30 pulls estimate an
+// rms of 1 to about +-0.13, so [0.6, 1.5] is beyond 3 sigma low and ~1.5 sigma above the worst
+// seen; no single pull beyond 4. The positive mean is the stiffness's leftover compensation.
 TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
   std::vector<double> pulls;
   for (unsigned salt = 1; salt <= 30; ++salt) {
