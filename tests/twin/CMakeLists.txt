@@ -1,9 +1,9 @@
 silotwin_add_tests(twin_tests
-  SOURCES scene_test.cpp series_test.cpp snapshot_test.cpp simulate_test.cpp
+  SOURCES scene_test.cpp series_test.cpp snapshot_test.cpp simulate_test.cpp forced_test.cpp
   LIBS silotwin_twin
   LABELS twin)
 # Physics validations of a minute or more each (Beverloo, forced discharge, LIGGGHTS comparison).
 silotwin_add_tests(twin_long_tests
-  SOURCES simulate_long_test.cpp
+  SOURCES simulate_long_test.cpp forced_long_test.cpp
   LIBS silotwin_twin
   LABELS long)

@@ -1,5 +1,5 @@
 // The silo twin against published laws, in runs too long for the sanitizer suite (label `long`):
-// Beverloo's law over three orifices and the forced discharge's rising pressure and flow. Quicker
+// Beverloo's law over three orifices (the forced discharge is in forced_long_test.cpp). Quicker
 // checks of the same machinery run unlabelled in simulate_test.cpp.
 #include <gtest/gtest.h>
 
@@ -86,36 +86,6 @@ TEST_F(SimulateTest, DISABLED_BeverlooLawOverThreeOrifices) {
   EXPECT_LT(C, 0.75);
   EXPECT_GT(k, 1.2);
   EXPECT_LT(k, 3.0);
-}
-
-// Forced: with the piston and an overweight the bottom pressure rises during the discharge, and Q
-// rises; a heavier overweight gives a larger rise.
-//
-// DISABLED: written but not yet run to completion on this machine (no CPU left before the
-// deadline).
-TEST_F(SimulateTest, DISABLED_ForcedDischargeRaisesPressureAndFlow) {
-  std::vector<double> rise_p, rise_q;
-  for (double overweight : {10.0, 40.0}) {
-    SceneOptions o;
-    o.fill_mm = 24;
-    o.orifice_mm = 6;
-    o.duration_s = 0.5;
-    o.piston = true;
-    o.overweight_g = overweight;
-    o.softening = 30;  // under 2.4 kPa a 100x softer contact would overlap by 13 % of the radius
-    const Scene scene = MakeScene(o, fmt::format("forced{}", overweight));
-    ASSERT_TRUE(Run(scene, fmt::format("forced{}.h5", overweight)).finished);
-    const silotwin::Run r = Series(fmt::format("forced{}.h5", overweight));
-    const double p0 = MeanOf(r, "P_bottom_Pa", 0.05, 0.15), p1 = MeanOf(r, "P_bottom_Pa", 0.4, 0.5);
-    const double q0 = GrainsOut(r, 0.05, 0.2) / 0.15, q1 = GrainsOut(r, 0.35, 0.5) / 0.15;
-    std::printf("overweight %g g: P_bottom %.0f -> %.0f Pa, Q %.0f -> %.0f /s\n", overweight, p0,
-                p1, q0, q1);
-    rise_p.push_back(p1 - p0);
-    rise_q.push_back(q1 - q0);
-  }
-  EXPECT_GT(rise_p[1], 0);
-  EXPECT_GT(rise_p[1], rise_p[0]);
-  EXPECT_GT(rise_q[1], 0);
 }
 
 // The LIGGGHTS anchor scene (data_samples/scenes/liggghts_reference.toml: LIGGGHTS' own settled

@@ -36,6 +36,11 @@ constexpr double kSettleCheck_s = 2e-3;  // kinetic energy checked this often wh
 constexpr double kImportedSettleMin_s = 5e-3;
 constexpr double kScan_s = 2e-5;           // crossings looked for this often (interpolated within)
 constexpr double kPistonStill_mm_s = 1.0;  // "landed": slower than this for [run] stall_s
+// "Landed" also when the piston's face is this many parcel diameters above the base: what is left
+// under it is the flat base's dead zone, two or three layers that hardly flow, and the whole load
+// presses through the few grains of the last ones (with softened contacts their overlaps soon pass
+// the watchdog's limit: seen at h = 2.2-2.5 d in the 12 mm scenes).
+constexpr double kLandedLayers = 3.0;
 
 enum class Phase { kSettle = 0, kPiston = 1, kDischarge = 2, kDone = 3 };
 
@@ -660,7 +665,15 @@ bool Simulation::stop_rule_met() {
       }
       return false;
     case StopRule::kPistonLanded: {
-      const double v = std::abs(1e3 * t_.engine.body(t_.piston).velocity_m_s);
+      const dem::BodyState piston = t_.engine.body(t_.piston);
+      if (piston.z_m < kLandedLayers * s_.parcel_diameter_m()) {
+        stop_reason_ = fmt::format(
+            "piston landed: its face is {:.2f} mm above the base, under "
+            "{:g} grain diameters (the dead zone left)",
+            1e3 * piston.z_m, kLandedLayers);
+        return true;
+      }
+      const double v = std::abs(1e3 * piston.velocity_m_s);
       if (v >= kPistonStill_mm_s) {
         b_.piston_still_since_s = -1;
       } else if (b_.piston_still_since_s < 0) {
@@ -807,9 +820,19 @@ SimulateSummary Simulation::run() {
   else
     start_fresh();
   bool done = true;
-  if (done && b_.phase == Phase::kSettle) done = settle();
-  if (done && b_.phase == Phase::kPiston) done = settle_piston();
-  if (done && b_.phase == Phase::kDischarge) done = discharge();
+  try {
+    if (done && b_.phase == Phase::kSettle) done = settle();
+    if (done && b_.phase == Phase::kPiston) done = settle_piston();
+    if (done && b_.phase == Phase::kDischarge) done = discharge();
+  } catch (const RunError& e) {
+    // A watchdog (or another run-time failure) leaves the engine as it was: keep what the run
+    // found so far, as an interrupted run would, so that the failure can be looked at.
+    stop_reason_ = e.what();
+    save_resume();
+    write_outputs(false);
+    throw RunError(fmt::format("{} (the state is in {}, the series so far in {})", e.what(),
+                               ResumeFileFor(o_.output).string(), o_.output.string()));
+  }
 
   SimulateSummary sum;
   sum.finished = done;
