@@ -9,6 +9,7 @@
 #include <cstdio>
 
 #include "forced_fixture.hpp"
+#include "silotwin/core/error.hpp"
 
 namespace silotwin::twin {
 namespace {
@@ -34,6 +35,31 @@ TEST_F(SimulateTest, ForcedDischargeOfAShortColumnRaisesFlowAndBottomPressure) {
   EXPECT_GT(late.grains, 150);
   EXPECT_GT(late.Q_per_s, early.Q_per_s);
   EXPECT_GT(late.P_bottom_Pa, 1.1 * early.P_bottom_Pa);
+}
+
+// A run stopped by the engine's watchdog (here a step 8x the stable limit, forced) keeps what it
+// found, as an interrupted run does: the state for a resume and the series so far, whose
+// stop_reason is the watchdog's message. (Met on the way: forced runs whose piston pressed the last
+// grains past the overlap limit lost everything.)
+TEST_F(SimulateTest, WatchdogStopKeepsTheStateAndTheSeriesSoFar) {
+  SceneOptions o;
+  o.fill_mm = 4;
+  const Scene base = MakeScene(o, "watchdog");
+  std::string text = base.source_text;
+  text.replace(text.find("fraction_of_limit = 0.6"), std::string("fraction_of_limit = 0.6").size(),
+               "fraction_of_limit = 8\nallow_above_limit = true");
+  std::ofstream(dir_ / "watchdog_fast.toml") << text;
+  const Scene scene = LoadScene(dir_ / "watchdog_fast.toml");
+  try {
+    Run(scene, "watchdog.h5");
+    ADD_FAILURE() << "a step 8x the stable limit ran without the watchdog";
+  } catch (const RunError& e) {
+    EXPECT_NE(std::string(e.what()).find("watchdog"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(std::filesystem::exists(ResumeFileFor(dir_ / "watchdog.h5")));
+  const silotwin::Run r = Series("watchdog.h5");
+  EXPECT_EQ(r.info.at("status"), "interrupted");
+  EXPECT_NE(r.info.at("stop_reason").find("watchdog"), std::string::npos);
 }
 
 }  // namespace
