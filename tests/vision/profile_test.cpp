@@ -88,5 +88,44 @@ TEST(Register, IgnoresAnOccludedBlockOfRows) {
   EXPECT_LT(r->inlier_fraction, 0.85);
 }
 
+// The super-resolved reference: many area-sampled profiles of one piston at scattered sub-pixel
+// shifts, put back at their shifts, must give the continuous profile itself -- not its average
+// over bins, which blurs a sharp face by the bin width and biases registration by the phase.
+TEST(FitCubicSpline, RecoversTheContinuousProfileFromScatteredShiftedSamples) {
+  auto piston = [](double x) {  // area-sampled (pixel box) step up at 20, down at 30, sharp
+    return 0.4 + 0.4 * SampledStep(0, 20 - x, 0.3) - 0.2 * SampledStep(0, 30 - x, 0.3);
+  };
+  std::vector<double> xs, vs;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> phase(-0.5, 0.5);
+  for (int f = 0; f < 120; ++f) {
+    const double d = phase(rng);
+    for (int k = 10; k <= 40; ++k) xs.push_back(k - d), vs.push_back(piston(k - d));
+  }
+  const CubicSpline fit = FitCubicSpline(xs, vs, 12, 38, 0.25);
+  double worst = 0;
+  for (double x = 14; x <= 36; x += 0.01)
+    worst = std::max(worst, std::abs(fit.value(x) - piston(x)));
+  // 4e-3 of a 0.4 contrast: a cubic with quarter-row knots cannot follow the sampled step's
+  // curvature at 0.3 px blur exactly; this is the residual that shifts nothing (symmetric).
+  EXPECT_LT(worst, 4e-3);
+}
+
+// Faces located on a continuous profile: the blurred-step-plus-line fit finds the edge under
+// defocus and with tilted plateaus (texture), where a mid-level crossing would move.
+TEST(FitBlurredEdge, FindsTheEdgeUnderBlurAndTiltedPlateaus) {
+  for (double sigma : {0.0, 0.7, 1.5})
+    for (double edge = 20.0; edge < 21.0; edge += 0.17) {
+      // the continuous area-sampled profile (value at every position, as the super-resolved
+      // reference holds it), tabulated finely
+      std::vector<double> p;
+      for (double x = 0; x < 40; x += 0.05)
+        p.push_back(0.3 + 0.01 * (x - 20) + 0.4 * SampledStep(0, edge - x, sigma));
+      const CubicSpline spline(p, 0.0, 0.05);
+      // 2e-3 px: the fit's pattern search stops at 1e-4 px; the rest is the tabulation
+      EXPECT_NEAR(FitBlurredEdge(spline, 20.5, 4.5), edge, 2e-3) << "sigma " << sigma;
+    }
+}
+
 }  // namespace
 }  // namespace silotwin::vision

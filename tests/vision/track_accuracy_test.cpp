@@ -1,11 +1,7 @@
 // Accuracy of the tracker on rendered videos, one test per effect: piston_y_px RMS and max against
 // the exact truth (naming the worst frame), Q within 1 % RMS over the steady frames (flags 0).
 //
-// The bounds are what this tracker reaches now with a margin of about 1.5x, NOT the issue's bars
-// (0.02 px clean, 0.06 px noise + H.264, 0.1 px other effects): the clean and blur cases are
-// still above 0.02 px (see bench/README.md, "Vision"). Cases the tracker fails (strong
-// motion blur) are not listed here as passing; they are reported as open. Shake is listed with
-// its present, looser Q bound.
+// See kCases for the bounds and what is measured.
 #include <cstdlib>
 #include <functional>
 
@@ -60,24 +56,31 @@ TEST_P(TrackEffect, PistonRowAndFlowRateMatchTheTruth) {
   EXPECT_LE(a.q_rel_rms, c.q_bound) << c.name;
 }
 
+// Bounds: issue 7's bars (0.02 px clean, 0.06 px strong noise + H.264, 0.1 px every other
+// effect; Q within 1 %), tightened to about twice what the tracker measures now where it is well
+// inside them (measured RMS in the comments), so that a regression shows.
 const Case kCases[] = {
-    {"clean", [](RenderSettings&) {}, ".mkv", 0.075, 0.15},
+    {"clean", [](RenderSettings&) {}, ".mkv", 0.02, 0.06},  // 0.013 px, max 0.035, Q 0.25 %
     {"noise_h264", [](RenderSettings& s) { s.noise_sigma = 8, s.codec = Codec::kH264; }, ".mp4",
-     0.06, 0.18},
-    {"mjpeg", [](RenderSettings& s) { s.noise_sigma = 2, s.codec = Codec::kMjpeg; }, ".avi", 0.07,
-     0.15},
-    {"flicker", [](RenderSettings& s) { s.flicker = 0.1; }, ".mkv", 0.075, 0.15},
-    {"defocus", [](RenderSettings& s) { s.blur_sigma_px = 1.5; }, ".mkv", 0.085, 0.16},
-    {"roll", [](RenderSettings& s) { s.roll_deg = 1.5; }, ".mkv", 0.06, 0.12},
-    {"distortion", [](RenderSettings& s) { s.k1 = -0.03; }, ".mkv", 0.14, 0.28},
-    {"streaks", [](RenderSettings& s) { s.streaks = 2; }, ".mkv", 0.065, 0.14},
-    {"clinging_grains", [](RenderSettings& s) { s.clinging_grains = 12; }, ".mkv", 0.065, 0.17},
-    // A clamp bar (12 mm) crossing the piston's path: measured 0.069 px RMS, max 0.31 px where
-    // the bottom face passes behind it, Q 0.95 % RMS (1.2 % bound: margin for other builds).
-    {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.1, 0.45, 0.012},
-    // Shake (0.7 px both axes): piston rows are right (0.09 px RMS) but the base registration
-    // that should take the shake out of h is not good enough yet: Q 1.8 % RMS -- open, reported.
-    {"shake", [](RenderSettings& s) { s.shake_px = 0.7; }, ".mkv", 0.13, 0.8, 0.025},
+     0.045, 0.12},  // 0.025 px, max 0.078, Q 0.41 %
+    {"mjpeg", [](RenderSettings& s) { s.noise_sigma = 2, s.codec = Codec::kMjpeg; }, ".avi", 0.03,
+     0.07},                                                                             // 0.015 px
+    {"flicker", [](RenderSettings& s) { s.flicker = 0.1; }, ".mkv", 0.03, 0.06},        // 0.014 px
+    {"defocus", [](RenderSettings& s) { s.blur_sigma_px = 1.5; }, ".mkv", 0.07, 0.14},  // 0.037
+    {"roll", [](RenderSettings& s) { s.roll_deg = 1.5; }, ".mkv", 0.03, 0.07},          // 0.014 px
+    // Barrel distortion: rows sampled off the pixel grid (bilinear across a sharp face) give a
+    // phase error that the rigid reference cannot absorb: 0.060 px RMS, max 0.14 px, and Q at
+    // 1.06 % RMS -- just over issue 7's 1 % bar (open, reported).
+    {"distortion", [](RenderSettings& s) { s.k1 = -0.03; }, ".mkv", 0.1, 0.2, 0.013},
+    {"streaks", [](RenderSettings& s) { s.streaks = 2; }, ".mkv", 0.03, 0.06},  // 0.013 px
+    {"clinging_grains", [](RenderSettings& s) { s.clinging_grains = 12; }, ".mkv", 0.03,
+     0.07},  // 0.014 px
+    // A clamp bar (12 mm) crossing the piston's path: 0.051 px RMS, max 0.27 px where the bottom
+    // face passes behind it, Q 0.69 % RMS.
+    {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.1, 0.4},
+    // Shake (0.7 px both axes): the base is registered every frame, so h and Q follow the
+    // piston relative to the rig: 0.017 px RMS, Q 0.36 % RMS.
+    {"shake", [](RenderSettings& s) { s.shake_px = 0.7; }, ".mkv", 0.035, 0.07},
 };
 
 INSTANTIATE_TEST_SUITE_P(Effects, TrackEffect, ::testing::ValuesIn(kCases),

@@ -125,6 +125,72 @@ static double Eval(const std::vector<double>& c, double x, bool derivative) {
   return v;
 }
 
+CubicSpline CubicSpline::FromCoefficients(std::vector<double> coefficients, double origin,
+                                          double spacing) {
+  CubicSpline s;
+  s.coefficients_ = std::move(coefficients);
+  s.origin_ = origin;
+  s.spacing_ = spacing;
+  return s;
+}
+
+CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
+                           double end, double spacing, double smoothing) {
+  // Coefficients k = 0..n-1 at origin + k * spacing, two knots beyond [begin, end] on each side,
+  // so that no sample's four basis functions reach the mirrored boundary.
+  const double origin = begin - 2 * spacing;
+  const int n = static_cast<int>(std::ceil((end - origin) / spacing)) + 3;
+  constexpr int kBand = 3;  // a sample touches coefficients k-1..k+2: the normal matrix has band 3
+  std::vector<double> A(static_cast<std::size_t>(n) * (kBand + 1), 0.0),
+      b(static_cast<std::size_t>(n), 0.0);
+  auto a = [&](int i, int j) -> double& {  // lower band, j <= i
+    return A[static_cast<std::size_t>(i) * (kBand + 1) + static_cast<std::size_t>(i - j)];
+  };
+  int used = 0;
+  for (std::size_t s = 0; s < x.size(); ++s) {
+    if (!std::isfinite(x[s]) || !std::isfinite(v[s]) || x[s] < begin || x[s] > end) continue;
+    const double u = (x[s] - origin) / spacing, fk = std::floor(u);
+    const int k = static_cast<int>(fk);
+    double w[4], dw[4];
+    Bspline3(u - fk, w, dw);
+    for (int i = 0; i < 4; ++i) {
+      b[static_cast<std::size_t>(k - 1 + i)] += w[i] * v[s];
+      for (int j = 0; j <= i; ++j) a(k - 1 + i, k - 1 + j) += w[i] * w[j];
+    }
+    ++used;
+  }
+  // Second-difference penalty lambda sum (c[k-1] - 2 c[k] + c[k+1])^2 (D^T D has band 2).
+  const double lambda = smoothing * std::max(1.0, static_cast<double>(used)) / n;
+  for (int k = 1; k + 1 < n; ++k) {
+    const int idx[3] = {k - 1, k, k + 1};
+    const double d[3] = {1, -2, 1};
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j) a(idx[i], idx[j]) += lambda * d[i] * d[j];
+  }
+  for (int k = 0; k < n; ++k) a(k, k) += 1e-12 * (1.0 + lambda);  // keeps empty ends definite
+  // Banded Cholesky L L^T, then the two triangular solves.
+  for (int i = 0; i < n; ++i) {
+    for (int j = std::max(0, i - kBand); j <= i; ++j) {
+      double sum = a(i, j);
+      for (int k = std::max(0, i - kBand); k < j; ++k) sum -= a(i, k) * a(j, k);
+      a(i, j) = i == j ? std::sqrt(std::max(sum, 1e-300)) : sum / a(j, j);
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    double sum = b[static_cast<std::size_t>(i)];
+    for (int k = std::max(0, i - kBand); k < i; ++k)
+      sum -= a(i, k) * b[static_cast<std::size_t>(k)];
+    b[static_cast<std::size_t>(i)] = sum / a(i, i);
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double sum = b[static_cast<std::size_t>(i)];
+    for (int k = i + 1; k <= std::min(n - 1, i + kBand); ++k)
+      sum -= a(k, i) * b[static_cast<std::size_t>(k)];
+    b[static_cast<std::size_t>(i)] = sum / a(i, i);
+  }
+  return CubicSpline::FromCoefficients(std::move(b), origin, spacing);
+}
+
 double CubicSpline::value(double x) const {
   return Eval(coefficients_, (x - origin_) / spacing_, false);
 }
@@ -343,6 +409,69 @@ double EdgeMidCrossing(const std::vector<double>& s, double origin, double spaci
     if (std::abs(x - near) < best_dist) best_dist = std::abs(x - near), best = x;
   }
   return best;
+}
+
+}  // namespace silotwin::vision
+
+namespace silotwin::vision {
+
+namespace {
+// Pixel-box average of a unit step blurred by a Gaussian of sigma, at offset t from the edge.
+double SampledBlurredStep(double t, double sigma) {
+  auto integral = [sigma](double u) {  // integral of Phi(u' / sigma) du' up to u
+    if (sigma <= 1e-6) return std::max(0.0, u);
+    const double z = u / sigma;
+    return u * 0.5 * std::erfc(-z / std::sqrt(2.0)) +
+           sigma * std::exp(-0.5 * z * z) / std::sqrt(2 * 3.14159265358979323846);
+  };
+  return integral(t + 0.5) - integral(t - 0.5);
+}
+}  // namespace
+
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width) {
+  constexpr double kStep = 0.1;  // samples of the continuous profile, rows
+  std::vector<double> xs, vs;
+  for (double x = near - half_width; x <= near + half_width + 1e-9; x += kStep) {
+    xs.push_back(x - near);
+    vs.push_back(profile.value(x));
+  }
+  // Variable projection: for each (c, sigma) the linear part (A, B, C) in closed form.
+  auto sse = [&](double c, double sigma) {
+    cv::Matx33d M = cv::Matx33d::zeros();
+    cv::Vec3d g(0, 0, 0);
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const cv::Vec3d f(1.0, xs[i], SampledBlurredStep(xs[i] - c, sigma));
+      M += f * f.t();
+      g += f * vs[i];
+    }
+    cv::Vec3d p;
+    if (!cv::solve(M, g, p, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::infinity();
+    double s = 0;
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * SampledBlurredStep(xs[i] - c, sigma));
+      s += r * r;
+    }
+    return s;
+  };
+  const double reach = half_width - 1.5;
+  double best = std::numeric_limits<double>::infinity(), bc = 0, bs = 0;
+  for (double c = -reach; c <= reach + 1e-9; c += 0.05)
+    for (double sigma = 0; sigma <= 3.0 + 1e-9; sigma += 0.25)
+      if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma;
+  // Refinement: shrinking pattern search around the grid minimum.
+  for (double dc = 0.025, ds = 0.12; dc > 1e-4; dc *= 0.5, ds *= 0.5) {
+    bool moved = true;
+    while (moved) {
+      moved = false;
+      for (auto [c, sigma] :
+           {std::pair{bc + dc, bs}, {bc - dc, bs}, {bc, bs + ds}, {bc, bs - ds}}) {
+        if (sigma < 0) continue;
+        if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma, moved = true;
+      }
+    }
+  }
+  if (std::abs(bc) >= reach - 1e-6) return std::numeric_limits<double>::quiet_NaN();
+  return near + bc;
 }
 
 }  // namespace silotwin::vision

@@ -307,7 +307,12 @@ class SceneRenderer {
     const double y_top = y_bot - piston_px_;
     const double y_ow = y_top - overweight_px_;
     const double y_base = base_y_ + dy, y_plate = y_base + plate_px_;
-    const double squeeze = h0_ / std::max(1.0, h_mm);  // column texture compresses as it drains
+    // Plug flow: above the converging zone (about one silo diameter over the base) the column
+    // descends as a rigid block with its surface, so its texture translates with the piston; in
+    // the zone the wall grains lag behind (stagnant at the base), which stretches the texture.
+    // A grain seen at height z started at zeta = z + (h0 - h) w(z), w = min(1, z / Ds).
+    const double drained_mm = h0_ - h_mm;
+    const double zone_mm = e_.silo.diameter_mm;
     const double clamp_bot = base_y_ - s_.clamp_z_mm / mmpp_;
     const double clamp_top = clamp_bot - s_.clamp_height_mm / mmpp_;
     for (int v = 0; v < roi_.height; ++v) {
@@ -331,7 +336,7 @@ class SceneRenderer {
                      r_out = left(r_out_);
         const double inside = r_in - l_in, glass = (l_in - l_out) + (r_out - r_in);
         const double outside = 1 - inside - glass;
-        const double x_mm = x * mmpp_, z_mm = (base_y_ - y) * mmpp_;
+        const double x_mm = x * mmpp_;
         // inside the tube, from the top: empty, overweight, piston, column
         const double empty_v = 0.66 - 0.04 * (y / acc.rows);
         double in_v = c_ow * empty_v;
@@ -341,11 +346,20 @@ class SceneRenderer {
         } else {
           in_v += (c_top - c_ow) * empty_v;
         }
-        const double piston_z = z_mm - h_mm + dy * mmpp_;
+        // Textures are read at the centre of the part of the pixel each body covers, so a pixel
+        // straddling a face sees the texture next to the face, not across it.
+        auto part_centre = [&](double top, double bottom) {  // rows; pixel spans y -+ a / 2
+          const double lo = std::max(top, y - 0.5 * a), hi = std::min(bottom, y + 0.5 * a);
+          return hi > lo ? 0.5 * (lo + hi) : y;
+        };
+        const double piston_z = (y_bot - part_centre(y_top, y_bot)) * mmpp_;
         in_v += (c_bot - c_top) * (0.84 + 0.02 * piston_tex_.sample(x_mm, piston_z));
-        const double col_z = (z_mm + dy * mmpp_) * squeeze;
-        in_v += (c_base - c_bot) * (0.42 + 0.10 * column_tex_.sample(x_mm, col_z));
-        const double plate_v = plate * (0.88 + 0.01 * std::sin(z_mm * 7.0)) + under * 0.15;
+        const double col_z = (y_base - part_centre(y_bot, y_base)) * mmpp_;
+        const double col_zeta = col_z + drained_mm * std::clamp(col_z / zone_mm, 0.0, 1.0);
+        in_v += (c_base - c_bot) * (0.42 + 0.10 * column_tex_.sample(x_mm, col_zeta));
+        // the plate's machining marks belong to the rig: they shake with it
+        const double plate_v =
+            plate * (0.88 + 0.01 * std::sin((y_base - y) * mmpp_ * 7.0)) + under * 0.15;
         double value = inside * (in_v + plate_v) + glass * (above_base * 0.28 + plate_v) +
                        outside * (above_base * 0.50 + plate_v);
         for (double sx : streak_x_) {  // reflections: bright, slightly slanted bands on the glass

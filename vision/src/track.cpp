@@ -111,16 +111,19 @@ struct Window {
   double first = 0, last = 0;  // reference rows registered
 };
 
-// Super-resolved reference: every frame's samples at their registered positions, normalised by
-// gain and offset, averaged in bins of `spacing` rows. Empty if some bin gets no sample.
+// Super-resolved reference: every frame's rows at their registered positions, normalised by gain
+// and offset, fitted by a least-squares B-spline with knots `spacing` rows apart (FitCubicSpline).
+// Rows far from the previous fit (an occluder) are left out. Empty if some knot interval gets
+// fewer than two samples (the piston did not cross enough sub-pixel phases).
 std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& profiles,
                                           const std::vector<std::optional<Registration>>& regs,
                                           const CubicSpline& old_reference, Window w,
                                           double spacing, std::vector<double>* samples_out,
                                           double* origin_out) {
-  const double lo = w.first - 3, hi = w.last + 3;
+  // The window the registration reads, plus half a row for the spline's support.
+  const double lo = w.first - 0.5, hi = w.last + 0.5;
   const int bins = static_cast<int>(std::ceil((hi - lo) / spacing)) + 1;
-  std::vector<double> sum(static_cast<std::size_t>(bins), 0.0), count(sum.size(), 0.0);
+  std::vector<double> count(static_cast<std::size_t>(bins), 0.0), xs, vs;
   for (std::size_t f = 0; f < profiles.size(); ++f) {
     if (!regs[f]) continue;
     const Registration& r = *regs[f];
@@ -133,17 +136,21 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
       if (std::abs(v - (r.gain * old_reference.value(x) + r.offset)) > tol) continue;
       const int b = static_cast<int>(std::lround((x - lo) / spacing));
       if (b < 0 || b >= bins) continue;
-      sum[static_cast<std::size_t>(b)] += (v - r.offset) / r.gain;
       count[static_cast<std::size_t>(b)] += 1;
+      xs.push_back(x);
+      vs.push_back((v - r.offset) / r.gain);
     }
   }
-  for (std::size_t b = 0; b < sum.size(); ++b) {
+  for (std::size_t b = 0; b < count.size(); ++b)
     if (count[b] < 2) return std::nullopt;
-    sum[b] /= count[b];
+  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing);
+  if (samples_out) {
+    samples_out->resize(static_cast<std::size_t>(bins));
+    for (int b = 0; b < bins; ++b)
+      (*samples_out)[static_cast<std::size_t>(b)] = fit.value(lo + b * spacing);
   }
-  if (samples_out) *samples_out = sum;
   if (origin_out) *origin_out = lo;
-  return CubicSpline(sum, lo, spacing);
+  return fit;
 }
 
 // Bounded queue between the decoding thread and the tracker.
@@ -438,6 +445,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   double ref_origin = 0;
   double bottom_in_ref = faces.bottom, top_in_ref = faces.top;
   double bottom_sigma = faces.bottom_sigma, top_sigma = faces.top_sigma;
+  // Knots of the super-resolved reference: a quarter row (an eighth fits the noise, not the
+  // profile).
   constexpr double kSpacing = 0.25;
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                         std::vector<std::optional<Registration>>& regs) {
@@ -506,16 +515,28 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     repair_pass(ref, w, ps, regs, 2, 0.3, 1.5, 2.0);
   };
   repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
+  bool refined = false;
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
     auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
                                   &ref_samples, &ref_origin);
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
+    refined = true;
     reregister(piston_ref, piston_win, piston_profiles, piston_regs);
     repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
-    // Faces on the stacked reference (bins of kSpacing rows: centroid in bin units).
+    if (base_in_view && opt.track_base) {
+      if (auto sb = StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing, nullptr,
+                                   nullptr)) {
+        base_ref = *sb;
+        reregister(base_ref, base_win, base_profiles, base_regs);
+      }
+    }
+  }
+
+  if (refined) {
+    // Faces on the super-resolved reference: a blurred step plus a line fitted around each.
     auto face = [&](double at, double& sigma) {
-      const double pos = EdgeMidCrossing(ref_samples, ref_origin, kSpacing, at);
+      const double pos = FitBlurredEdge(piston_ref, at);
       // plateau noise of the stacked reference over the edge's slope (contrast per row)
       const int c = static_cast<int>(std::lround((at - ref_origin) / kSpacing));
       const int w = static_cast<int>(2.0 / kSpacing);
@@ -529,13 +550,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     };
     const double b = face(faces.bottom, bottom_sigma), t = face(faces.top, top_sigma);
     if (std::isfinite(b) && std::isfinite(t)) bottom_in_ref = b, top_in_ref = t;
-    if (base_in_view && opt.track_base) {
-      if (auto sb = StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing, nullptr,
-                                   nullptr)) {
-        base_ref = *sb;
-        reregister(base_ref, base_win, base_profiles, base_regs);
-      }
-    }
   }
 
   // ---- calibration ----

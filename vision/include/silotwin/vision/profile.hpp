@@ -49,6 +49,9 @@ class CubicSpline {
  public:
   CubicSpline() = default;
   CubicSpline(std::vector<double> samples, double origin, double spacing = 1.0);
+  // The spline with these B-spline coefficients (coefficient k centred at origin + k * spacing).
+  static CubicSpline FromCoefficients(std::vector<double> coefficients, double origin,
+                                      double spacing);
   double value(double x) const;
   double derivative(double x) const;
   double begin() const { return origin_; }
@@ -60,6 +63,14 @@ class CubicSpline {
   std::vector<double> coefficients_;
   double origin_ = 0, spacing_ = 1;
 };
+
+// Least-squares cubic B-spline through scattered samples (x, v) on [begin, end] with knots every
+// `spacing`, with a small second-difference penalty (`smoothing`, relative to the mean sample
+// weight per knot) that only decides coefficients the samples leave open. The super-resolved
+// reference is this fit to every frame's rows at their registered positions: unlike averaging in
+// bins, it does not blur the profile by the bin width, so the reference stays the profile itself.
+CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
+                           double end, double spacing, double smoothing = 1e-3);
 
 struct Registration {
   double shift = 0;  // d: the current profile is the reference moved by d rows
@@ -98,6 +109,14 @@ double EdgeCentroid(const std::vector<double>& profile, int first, int last, dou
 // only through the medians (no lever arm as in the centroid). NaN if there is no crossing.
 double EdgeMidCrossing(const std::vector<double>& samples, double origin, double spacing,
                        double near, double inner = 1.5, double outer = 3.5);
+
+// Position of the edge near `near` on a continuous profile (the super-resolved reference): the
+// least-squares fit over [near - half_width, near + half_width] of a line plus an area-sampled
+// step (pixel box) blurred by a Gaussian of fitted width, A + B (y - near) + C S_sigma(y - c). The
+// line takes up the plateaus' texture and tilt, the blur any symmetric defocus, so the edge is
+// found where the step is, not where the profile crosses a level that texture moves. NaN if the
+// best fit puts the edge at the border of the search.
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width = 3.5);
 
 // Robust noise of a profile: 1.4826 MAD of second differences / sqrt(6) over [first, last].
 double ProfileNoise(const std::vector<double>& profile, int first, int last);

@@ -11,10 +11,12 @@
 //    is registered to the reference (shift, gain, offset; robust), starting from a
 //    constant-velocity prediction. The base is registered the same way, so rig shake does not enter
 //    h.
-// 3. Refinement: a super-resolved reference (quarter-pixel bins) is stacked from every frame at its
-//    first-pass shift, and every stored profile is registered again (no decoding): this removes
-//    the reference's noise and the interpolation bias of a pixel-sampled reference. Frames far
-//    from a robust quadratic through their neighbours are registered again from it.
+// 3. Refinement: a super-resolved reference (a least-squares B-spline with quarter-row knots) is
+//    fitted to every frame's rows at their registered positions, and every stored profile is
+//    registered again (no decoding), alternately: this removes the reference's noise and the
+//    interpolation bias of a pixel-sampled reference. Frames far from a robust quadratic through
+//    their neighbours are registered again from it. The faces are located on the final
+//    reference by a blurred-step fit (FitBlurredEdge), which defocus and texture do not shift.
 // Decoding runs in its own thread, so on two cores the tracker keeps up with the decoder.
 #pragma once
 
@@ -36,7 +38,10 @@ struct TrackOptions {
   RegistrationParams registration;
   std::optional<double> piston_y_hint_px;  // approximate bottom-face row in frame 0
   bool track_base = true;                  // register the base each frame (shake)
-  int refine_passes = 2;
+  // Alternations of reference fit and re-registration: the sub-pixel-phase error of the shifts
+  // shrinks with each (measured on clean video: 0.017 px RMS after 2, 0.013 after 5); each costs
+  // one registration per stored profile, no decoding.
+  int refine_passes = 5;
   bool direct_refinement = true;  // also try Gauss-Newton straight from the prediction
   bool pipelined = true;          // decode in a second thread
   int max_frames = 0;             // 0: all
