@@ -135,27 +135,45 @@ CubicSpline CubicSpline::FromCoefficients(std::vector<double> coefficients, doub
 }
 
 CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
-                           double end, double spacing, double smoothing) {
+                           double end, double spacing, double smoothing,
+                           const std::vector<double>* blur_rows) {
   // Coefficients k = 0..n-1 at origin + k * spacing, two knots beyond [begin, end] on each side,
   // so that no sample's four basis functions reach the mirrored boundary.
-  const double origin = begin - 2 * spacing;
-  const int n = static_cast<int>(std::ceil((end - origin) / spacing)) + 3;
-  constexpr int kBand = 3;  // a sample touches coefficients k-1..k+2: the normal matrix has band 3
+  double max_blur = 0;
+  if (blur_rows)
+    for (double L : *blur_rows) max_blur = std::max(max_blur, L);
+  // A sample touches coefficients k-1..k+2 (band 3), plus the knots its blur box spans; the
+  // knots beyond [begin, end] also cover the boxes of the outermost samples.
+  const int reach = static_cast<int>(std::ceil(0.5 * max_blur / spacing));
+  const double origin = begin - (2 + reach) * spacing;
+  const int n = static_cast<int>(std::ceil((end - origin) / spacing)) + 3 + reach;
+  const int kBand = 3 + 2 * reach;
   std::vector<double> A(static_cast<std::size_t>(n) * (kBand + 1), 0.0),
       b(static_cast<std::size_t>(n), 0.0);
   auto a = [&](int i, int j) -> double& {  // lower band, j <= i
     return A[static_cast<std::size_t>(i) * (kBand + 1) + static_cast<std::size_t>(i - j)];
   };
   int used = 0;
+  std::vector<double> row(static_cast<std::size_t>(kBand + 1));
   for (std::size_t s = 0; s < x.size(); ++s) {
     if (!std::isfinite(x[s]) || !std::isfinite(v[s]) || x[s] < begin || x[s] > end) continue;
-    const double u = (x[s] - origin) / spacing, fk = std::floor(u);
-    const int k = static_cast<int>(fk);
-    double w[4], dw[4];
-    Bspline3(u - fk, w, dw);
-    for (int i = 0; i < 4; ++i) {
-      b[static_cast<std::size_t>(k - 1 + i)] += w[i] * v[s];
-      for (int j = 0; j <= i; ++j) a(k - 1 + i, k - 1 + j) += w[i] * w[j];
+    // the sample's design row: basis weights averaged over its blur box
+    const BoxBlur box(blur_rows ? (*blur_rows)[s] : 0.0);
+    const int first = static_cast<int>(std::floor((x[s] - origin) / spacing)) - 1 - reach;
+    std::fill(row.begin(), row.end(), 0.0);
+    for (int p = 0; p < box.points(); ++p) {
+      const double u = (x[s] + box.Offset(p) - origin) / spacing, fk = std::floor(u);
+      const int k = static_cast<int>(fk);
+      double w[4], dw[4];
+      Bspline3(u - fk, w, dw);
+      for (int i = 0; i < 4; ++i)
+        row[static_cast<std::size_t>(k - 1 + i - first)] += w[i] / box.points();
+    }
+    for (int i = 0; i <= kBand; ++i) {
+      const double ri = row[static_cast<std::size_t>(i)];
+      if (ri == 0) continue;
+      b[static_cast<std::size_t>(first + i)] += ri * v[s];
+      for (int j = 0; j <= i; ++j) a(first + i, first + j) += ri * row[static_cast<std::size_t>(j)];
     }
     ++used;
   }
@@ -200,12 +218,35 @@ double CubicSpline::derivative(double x) const {
 
 // ---- registration ----
 
+BoxBlur::BoxBlur(double length) : length_(std::max(0.0, length)) {
+  points_ = std::max(1, static_cast<int>(std::ceil(length_ / 0.25)));
+}
+double BoxBlur::Offset(int j) const { return ((j + 0.5) / points_ - 0.5) * length_; }
+double BoxBlur::Value(const CubicSpline& s, double x) const {
+  if (points_ == 1) return s.value(x);
+  double v = 0;
+  for (int j = 0; j < points_; ++j) v += s.value(x + Offset(j));
+  return v / points_;
+}
+double BoxBlur::Derivative(const CubicSpline& s, double x) const {
+  if (points_ == 1) return s.derivative(x);
+  double v = 0;
+  for (int j = 0; j < points_; ++j) v += s.derivative(x + Offset(j));
+  return v / points_;
+}
+
 std::optional<Registration> Register(const CubicSpline& reference, double ref_first,
                                      double ref_last, const std::vector<double>& current,
                                      double current_origin, double predicted_shift,
                                      const RegistrationParams& params) {
   const int n = static_cast<int>(current.size());
   auto cur = [&](int k) { return current[static_cast<std::size_t>(k)]; };
+  // Motion blur: the frame integrates the moving profile over the exposure, a box of blur_rows
+  // centred on the mid-exposure position, so the model is the reference averaged over that box
+  // (midpoint rule, points a quarter row apart at most).
+  const BoxBlur blur(params.blur_rows);
+  auto ref_value = [&](double x) { return blur.Value(reference, x); };
+  auto ref_slope = [&](double x) { return blur.Derivative(reference, x); };
   // Rows of `current` that see reference rows [ref_first, ref_last] at shift d.
   auto rows_for = [&](double d, int& k0, int& k1) {
     k0 = std::max(0, static_cast<int>(std::ceil(ref_first + d - current_origin)));
@@ -227,7 +268,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
       int m = 0;
       for (int k = k0; k <= k1; ++k) {
-        const double y = cur(k), x = reference.value(current_origin + k - d);
+        const double y = cur(k), x = ref_value(current_origin + k - d);
         if (!std::isfinite(y)) continue;
         sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
       }
@@ -249,7 +290,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     rows_for(predicted_shift, k0, k1);
     std::vector<std::pair<double, double>> xy;
     for (int k = k0; k <= k1; ++k) {
-      const double y = cur(k), x = reference.value(current_origin + k - predicted_shift);
+      const double y = cur(k), x = ref_value(current_origin + k - predicted_shift);
       if (std::isfinite(y)) xy.emplace_back(x, y);
     }
     if (xy.size() < 6) return std::nullopt;
@@ -283,7 +324,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
     for (int k = k0; k <= k1; ++k) {
       const double x = current_origin + k - r.shift;
-      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * reference.value(x) + r.offset);
+      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * ref_value(x) + r.offset);
     }
     // robust scale: 1.4826 MAD of the residuals (recomputed every iteration, floored)
     std::vector<double> absr;
@@ -306,7 +347,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
       const double x = current_origin + k - r.shift;
-      const double J[3] = {r.gain * reference.derivative(x), reference.value(x), 1.0};
+      const double J[3] = {r.gain * ref_slope(x), ref_value(x), 1.0};
       for (int i = 0; i < 3; ++i) {
         g[i] += w * J[i] * e;
         for (int j = 0; j < 3; ++j) A[i][j] += w * J[i] * J[j];

@@ -113,37 +113,43 @@ struct Window {
 
 // Super-resolved reference: every frame's rows at their registered positions, normalised by gain
 // and offset, fitted by a least-squares B-spline with knots `spacing` rows apart (FitCubicSpline).
-// Rows far from the previous fit (an occluder) are left out. Empty if some knot interval gets
-// fewer than two samples (the piston did not cross enough sub-pixel phases).
+// Rows far from the previous fit (an occluder) are left out. Empty if more than a tenth of the
+// knot intervals get fewer than two samples (the piston did not cross enough sub-pixel phases).
 std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& profiles,
                                           const std::vector<std::optional<Registration>>& regs,
                                           const CubicSpline& old_reference, Window w,
                                           double spacing, std::vector<double>* samples_out,
-                                          double* origin_out) {
+                                          double* origin_out,
+                                          const std::vector<double>* blur = nullptr) {
   // The window the registration reads, plus half a row for the spline's support.
   const double lo = w.first - 0.5, hi = w.last + 0.5;
   const int bins = static_cast<int>(std::ceil((hi - lo) / spacing)) + 1;
-  std::vector<double> count(static_cast<std::size_t>(bins), 0.0), xs, vs;
+  std::vector<double> count(static_cast<std::size_t>(bins), 0.0), xs, vs, ls;
   for (std::size_t f = 0; f < profiles.size(); ++f) {
     if (!regs[f]) continue;
     const Registration& r = *regs[f];
+    const double blur_rows = blur ? (*blur)[f] : 0.0;
+    const BoxBlur box(blur_rows);
     const double tol = std::max(6.0 * r.residual_rms, 0.05);  // drops occluded rows only
     for (std::size_t k = 0; k < profiles[f].values.size(); ++k) {
       const double v = profiles[f].values[k];
       if (!std::isfinite(v)) continue;
       const double x = profiles[f].origin + static_cast<double>(k) - r.shift;
       if (x < lo || x > hi) continue;
-      if (std::abs(v - (r.gain * old_reference.value(x) + r.offset)) > tol) continue;
+      if (std::abs(v - (r.gain * box.Value(old_reference, x) + r.offset)) > tol) continue;
       const int b = static_cast<int>(std::lround((x - lo) / spacing));
       if (b < 0 || b >= bins) continue;
       count[static_cast<std::size_t>(b)] += 1;
       xs.push_back(x);
       vs.push_back((v - r.offset) / r.gain);
+      ls.push_back(blur_rows);
     }
   }
-  for (std::size_t b = 0; b < count.size(); ++b)
-    if (count[b] < 2) return std::nullopt;
-  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing);
+  // A piston that never moved leaves three bins in four empty; a few thin bins (rows dropped
+  // where a face passed behind an occluder, or blurred faces) the smoothing term bridges.
+  const auto thin = std::count_if(count.begin(), count.end(), [](double c) { return c < 2; });
+  if (thin > bins / 10) return std::nullopt;
+  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing, 1e-3, blur ? &ls : nullptr);
   if (samples_out) {
     samples_out->resize(static_cast<std::size_t>(bins));
     for (int b = 0; b < bins; ++b)
@@ -448,13 +454,34 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   // Knots of the super-resolved reference: a quarter row (an eighth fits the noise, not the
   // profile).
   constexpr double kSpacing = 0.25;
+  // Motion blur of each frame (rows): exposure x the piston's speed in rows per frame, from the
+  // current shifts; the exposure (fraction of the frame period) is fitted below.
+  std::vector<double> piston_blur(piston_profiles.size(), 0.0);
+  const std::vector<double> no_blur(base_profiles.size(), 0.0);
+  auto update_blur = [&](double exposure) {
+    const int n = static_cast<int>(piston_regs.size());
+    auto shift = [&](int i) {
+      return i >= 0 && i < n && piston_regs[static_cast<std::size_t>(i)]
+                 ? piston_regs[static_cast<std::size_t>(i)]->shift
+                 : kNaN;
+    };
+    for (int i = 0; i < n; ++i) {
+      double v = 0.5 * (shift(i + 1) - shift(i - 1));
+      if (!std::isfinite(v)) v = shift(i + 1) - shift(i);
+      if (!std::isfinite(v)) v = shift(i) - shift(i - 1);
+      piston_blur[static_cast<std::size_t>(i)] = std::isfinite(v) ? exposure * std::abs(v) : 0.0;
+    }
+  };
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                        std::vector<std::optional<Registration>>& regs) {
+                        std::vector<std::optional<Registration>>& regs,
+                        const std::vector<double>& blur) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;  // from the previous pass's shift
     for (std::size_t i = 0; i < ps.size(); ++i)
-      if (regs[i])
+      if (regs[i]) {
+        p.blur_rows = blur[i];
         regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
+      }
   };
   // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
   // minimum at a sudden start or behind an occluder) is registered again from that prediction.
@@ -463,8 +490,9 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   // bad frames behind an occluder need the wide fit (only for partly hidden frames: a quadratic
   // cannot follow the abrupt stop), single slips the close one.
   auto repair_pass = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                         std::vector<std::optional<Registration>>& regs, int reach,
-                         double threshold, double misfit_allowance, double below_quality) {
+                         std::vector<std::optional<Registration>>& regs,
+                         const std::vector<double>& blur, int reach, double threshold,
+                         double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
     auto misfit = [](const Registration& r) {
@@ -503,6 +531,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       auto& cur = regs[static_cast<std::size_t>(i)];
       const auto& prof = ps[static_cast<std::size_t>(i)];
       if (std::abs(cur->shift - pred) < threshold) continue;
+      p.blur_rows = blur[static_cast<std::size_t>(i)];
       auto again = Register(ref, w.first, w.last, prof.values, prof.origin, pred, p);
       if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
           misfit(*again) < misfit_allowance * misfit(*cur))
@@ -510,25 +539,53 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     }
   };
   auto repair_outliers = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                             std::vector<std::optional<Registration>>& regs) {
-    repair_pass(ref, w, ps, regs, 6, 1.0, 1.0, 0.95);
-    repair_pass(ref, w, ps, regs, 2, 0.3, 1.5, 2.0);
+                             std::vector<std::optional<Registration>>& regs,
+                             const std::vector<double>& blur) {
+    repair_pass(ref, w, ps, regs, blur, 6, 1.0, 1.0, 0.95);
+    repair_pass(ref, w, ps, regs, blur, 2, 0.3, 1.5, 2.0);
   };
-  repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
+  repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
+
+  // Exposure: the one (0 to a whole frame period) whose deblurred reference and blurred
+  // registration fit the frames best, one trial refinement pass each.
+  double exposure = 0;
+  if (opt.fit_motion_blur) {
+    double best_cost = std::numeric_limits<double>::infinity();  // residual RMS
+    for (double trial : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+      update_blur(trial);
+      auto regs = piston_regs;
+      auto stacked = StackReference(piston_profiles, regs, piston_ref, piston_win, kSpacing,
+                                    nullptr, nullptr, &piston_blur);
+      if (!stacked) break;
+      reregister(*stacked, piston_win, piston_profiles, regs, piston_blur);
+      double cost = 0;
+      int used = 0;
+      for (const auto& r : regs)
+        if (r) cost += r->residual_rms * r->residual_rms, ++used;
+      if (used == 0) break;
+      // A blur model must earn its place: 3 % less residual than the sharp one (noise alone lets
+      // a small exposure win by a fraction of a percent, and costs accuracy).
+      const double rms = std::sqrt(cost / used);
+      if (trial == 0.0 || rms < 0.97 * best_cost) best_cost = rms, exposure = trial;
+    }
+  }
+  result.exposure = exposure;
+
   bool refined = false;
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
+    update_blur(exposure);
     auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
-                                  &ref_samples, &ref_origin);
+                                  &ref_samples, &ref_origin, &piston_blur);
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
     refined = true;
-    reregister(piston_ref, piston_win, piston_profiles, piston_regs);
-    repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
+    reregister(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
+    repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
     if (base_in_view && opt.track_base) {
       if (auto sb = StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing, nullptr,
                                    nullptr)) {
         base_ref = *sb;
-        reregister(base_ref, base_win, base_profiles, base_regs);
+        reregister(base_ref, base_win, base_profiles, base_regs, no_blur);
       }
     }
   }

@@ -69,8 +69,26 @@ class CubicSpline {
 // weight per knot) that only decides coefficients the samples leave open. The super-resolved
 // reference is this fit to every frame's rows at their registered positions: unlike averaging in
 // bins, it does not blur the profile by the bin width, so the reference stays the profile itself.
+// `blur_rows` (optional, one per sample): the sample is the profile averaged over a box of that
+// length centred on x (motion blur), so the fit deblurs.
 CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
-                           double end, double spacing, double smoothing = 1e-3);
+                           double end, double spacing, double smoothing = 1e-3,
+                           const std::vector<double>* blur_rows = nullptr);
+
+// Average over a box of `length` rows centred on x (motion blur during the exposure), by the
+// midpoint rule with points at most a quarter row apart.
+class BoxBlur {
+ public:
+  explicit BoxBlur(double length);
+  int points() const { return points_; }
+  double Offset(int j) const;  // of quadrature point j from the centre
+  double Value(const CubicSpline& s, double x) const;
+  double Derivative(const CubicSpline& s, double x) const;
+
+ private:
+  double length_;
+  int points_;
+};
 
 struct Registration {
   double shift = 0;  // d: the current profile is the reference moved by d rows
@@ -85,6 +103,7 @@ struct RegistrationParams {
   int search_radius = 6;  // whole-row steps searched around the prediction
   int max_iterations = 30;
   double tukey_c = 4.685;     // Tukey biweight constant, in robust standard deviations
+  double blur_rows = 0;       // motion blur of this frame: box length in rows (see BoxBlur)
   double noise_floor = 0.01;  // least robust scale (intensity 0..1), ~2.5 8-bit levels: keeps
                               // interpolation error at sharp faces from counting as outliers
 };

@@ -42,6 +42,9 @@ struct TrackOptions {
   // shrinks with each (measured on clean video: 0.017 px RMS after 2, 0.013 after 5); each costs
   // one registration per stored profile, no decoding.
   int refine_passes = 5;
+  // Fit the exposure (motion blur: the piston moves during it) and register against the
+  // reference averaged over each frame's travel; the reference is deblurred the same way.
+  bool fit_motion_blur = true;
   bool direct_refinement = true;  // also try Gauss-Newton straight from the prediction
   bool pipelined = true;          // decode in a second thread
   int max_frames = 0;             // 0: all
@@ -73,6 +76,7 @@ struct TrackResult {
   SceneCalibration calibration;
   std::string damage;  // empty if the source decoded to its end
   std::string timestamps_from;
+  double exposure = 0;  // fitted, fraction of the frame period (motion blur)
   double decode_seconds = 0, wall_seconds = 0;
 };
 
