@@ -2,20 +2,30 @@
 //   decode   : decoding alone (VideoSource, gray), the physical limit;
 //   track    : silotwin's tracker (decode in a second thread, registration, refinement);
 //   track-1t : the same in one thread;
+//   track, refine 0 / 2 : fewer alternations of reference fit and registration (the study);
 //   edge     : the simple baseline, bottom face = largest gradient of the axial profile with a
 //              parabola through the peak (the "profile-and-gradient" tracker);
+//   KCF      : OpenCV's cv::TrackerKCF (opencv_contrib) on a box around the piston, its box's
+//              displacement added to the first frame's face row (whole pixels by design);
 // across noise levels (0 lossless FFV1; 4 and 8 gray levels with H.264) at 640x512 and
-// 1280x1024. Prints a Markdown table: RMS and max piston_y_px error, frames per second.
+// 1280x1024. Prints two Markdown tables -- piston_y_px RMS / max error and frames per second;
+// and, for the derivative (issue 8's study), Q and h errors per method and window -- and writes
+// the study's rows to <scratch>/vision_study.csv for bench/vision/plot_study.py.
 //
-//   build-X/bench/vision_track_benchmark [scratch folder] [--quick]
+//   build-X/bench/vision_track_benchmark [scratch folder] [--quick] [--only 1280x1024]
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/tracking.hpp>
 
 #include "silotwin/core/experiment.hpp"
 #include "silotwin/core/timeseries.hpp"
@@ -111,6 +121,72 @@ std::vector<double> EdgeTracker(const std::filesystem::path& video, const Experi
   return out;
 }
 
+// OpenCV's KCF correlation-filter tracker on a box spanning the piston's faces and the band of
+// the tube the silotwin profile reads.
+std::vector<double> KcfTracker(const std::filesystem::path& video, const Experiment& e,
+                               double first_bottom) {
+  auto src = VideoSource::Open(video, e.camera.fps);
+  const cv::Size size = src->size();
+  const double width = e.silo.diameter_mm / *e.camera.mm_per_px;
+  const double piston = e.piston.height_mm / *e.camera.mm_per_px;
+  const cv::Rect box(static_cast<int>(0.5 * (size.width - 1) - 0.35 * width),
+                     static_cast<int>(first_bottom - piston - 6), static_cast<int>(0.7 * width),
+                     static_cast<int>(piston + 12));
+  auto tracker = cv::TrackerKCF::create();
+  std::vector<double> out;
+  Frame f;
+  cv::Mat bgr;
+  bool started = false;
+  while (src->Read(f)) {
+    cv::cvtColor(f.gray, bgr, cv::COLOR_GRAY2BGR);
+    if (!started) {
+      tracker->init(bgr, box);
+      started = true;
+      out.push_back(first_bottom);
+      continue;
+    }
+    cv::Rect r;
+    out.push_back(tracker->update(bgr, r) ? first_bottom + (r.y - box.y) : NAN);
+  }
+  return out;
+}
+
+// Q and h errors over the steady frames (the truth's Q above 90 % of its median: away from the
+// start and end transients) of a tracked run, with the flow estimator's options.
+struct FlowErrors {
+  double q_rel_rms = 0, h_rms_mm = 0, seconds = 0;
+};
+FlowErrors FlowError(const TrackResult& tr, const Experiment& e, const Run& truth,
+                     const FlowOptions& flow) {
+  const auto t0 = Clock::now();
+  const Run run = MakeMeasurementRun(tr, e, "study", flow);
+  FlowErrors out;
+  out.seconds = Since(t0);
+  const auto& q = run.at("Q_per_s").values;
+  const auto& h = run.at("h_mm").values;
+  const auto& qt = truth.at("Q_per_s").values;
+  const auto& ht = truth.at("h_mm").values;
+  std::vector<double> sorted(qt);
+  std::sort(sorted.begin(), sorted.end());
+  const double qmed = sorted[sorted.size() * 3 / 4];
+  double q2 = 0, h2 = 0;
+  int nq = 0;
+  for (std::size_t i = 0; i < std::min(q.size(), qt.size()); ++i) {
+    h2 += (h[i] - ht[i]) * (h[i] - ht[i]);
+    // steady: the flow at >= 80 % of its typical level, its own fit window off the transients
+    bool steady = qt[i] > 0.8 * qmed;
+    for (std::size_t k = std::max<std::size_t>(i, 12) - 12; k <= std::min(qt.size() - 1, i + 12);
+         ++k)
+      steady = steady && qt[k] > 0.8 * qmed;
+    if (!steady || !std::isfinite(q[i])) continue;
+    q2 += std::pow((q[i] - qt[i]) / qt[i], 2);
+    ++nq;
+  }
+  out.q_rel_rms = nq ? std::sqrt(q2 / nq) : NAN;
+  out.h_rms_mm = std::sqrt(h2 / static_cast<double>(h.size()));
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -118,7 +194,11 @@ int main(int argc, char** argv) {
                                         ? std::filesystem::path(argv[1])
                                         : std::filesystem::temp_directory_path() / "silotwin_bench";
   bool quick = false;
-  for (int i = 1; i < argc; ++i) quick |= std::string(argv[i]) == "--quick";
+  std::string only;  // --only 1280x1024: one frame size
+  for (int i = 1; i < argc; ++i) {
+    quick |= std::string(argv[i]) == "--quick";
+    if (std::string(argv[i]) == "--only" && i + 1 < argc) only = argv[i + 1];
+  }
   std::filesystem::create_directories(dir);
   struct Size {
     cv::Size size;
@@ -135,9 +215,11 @@ int main(int argc, char** argv) {
                                {4, Codec::kH264, ".mp4", "4 + H.264"},
                                {8, Codec::kH264, ".mp4", "8 + H.264"}};
   if (quick) noises.resize(2);
+  std::vector<std::string> study;
   fmt::print("| size | noise (gray levels) | method | RMS px | max px | fps | vs decode |\n");
   fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
   for (const Size& sz : sizes) {
+    if (!only.empty() && only != fmt::format("{}x{}", sz.size.width, sz.size.height)) continue;
     const Experiment e = BenchExperiment(sz.mm_per_px, sz.base_y_px);
     for (const Noise& n : noises) {
       RenderSettings s;
@@ -185,13 +267,56 @@ int main(int argc, char** argv) {
         row(pipelined ? "silotwin track (2 threads)" : "silotwin track (1 thread)", err, best,
             decode_fps);
       }
+      for (int passes : {0, 2, 5}) {
+        TrackOptions opt;
+        opt.refine_passes = passes;
+        const auto t0 = Clock::now();
+        const TrackResult tr = TrackVideo(video, e, opt);
+        const double secs = Since(t0);
+        std::vector<double> y;
+        for (const auto& f : tr.frames) y.push_back(f.piston_y_px);
+        if (passes != 5)
+          row(passes == 0 ? "silotwin track, no refinement" : "silotwin track, 2 refinements",
+              Compare(y, yt), secs, decode_fps);
+        // The derivative study on this video: the tracker's method (refinements) x the flow
+        // estimator (adaptive window, or a fixed half window m).
+        for (int m : {0, 2, 4, 8, 12}) {
+          FlowOptions flow;
+          if (m > 0) flow.min_half_window = flow.max_half_window = m;
+          const FlowErrors fe = FlowError(tr, e, truth, flow);
+          study.push_back(fmt::format("{}x{},{},{},{},{:.5f},{:.5f},{:.4f},{:.5f}", sz.size.width,
+                                      sz.size.height, n.sigma, passes, m, fe.q_rel_rms, fe.h_rms_mm,
+                                      Compare(y, yt).rms, frames / secs));
+        }
+      }
       {
         const auto t0 = Clock::now();
         const auto y = EdgeTracker(video, e, yt.front());
         const double secs = Since(t0);
         row("edge baseline (gradient peak)", Compare(y, yt), secs, decode_fps);
       }
+      {
+        const auto t0 = Clock::now();
+        const auto y = KcfTracker(video, e, yt.front());
+        const double secs = Since(t0);
+        row("OpenCV TrackerKCF", Compare(y, yt), secs, decode_fps);
+      }
     }
   }
+  // The derivative study: Q and h errors per tracker refinement and flow window.
+  fmt::print(
+      "\n| size | noise | refinements | half window | Q RMS % | h RMS mm | px RMS | fps |\n");
+  fmt::print("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  std::ofstream csv(dir / "vision_study.csv");
+  csv << "size,noise,refine_passes,half_window,Q_rel_rms,h_rms_mm,px_rms,fps\n";
+  for (const std::string& line : study) {
+    csv << line << "\n";
+    std::vector<std::string> c;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');) c.push_back(cell);
+    fmt::print("| {} | {} | {} | {} | {:.3f} | {} | {} | {:.0f} |\n", c[0], c[1], c[2],
+               c[3] == "0" ? "adaptive" : c[3], 100 * std::stod(c[4]), c[5], c[6], std::stod(c[7]));
+  }
+  fmt::print("\nstudy rows: {}\n", (dir / "vision_study.csv").string());
   return 0;
 }

@@ -256,15 +256,14 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
 
   double best_d = predicted_shift, best_gain = 1, best_offset = 0;
   if (params.search_radius > 0) {
-    // 1) integer search: best normalised cross-correlation near the prediction.
+    // 1) search: best normalised cross-correlation near the prediction, in whole rows and then
+    // in quarter rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
+    // robust weights' reach even for a sharp face.
     double best_score = -2;
-    // quarter-row steps: the Gauss-Newton start is then within 1/8 row, inside the robust
-    // weights' reach even for a sharp face
-    for (int s = -4 * params.search_radius; s <= 4 * params.search_radius; ++s) {
-      const double d = predicted_shift + 0.25 * s;
+    auto try_shift = [&](double d) {
       int k0, k1;
       rows_for(d, k0, k1);
-      if (k1 - k0 < 0.8 * span) continue;
+      if (k1 - k0 < 0.8 * span) return;
       double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
       int m = 0;
       for (int k = k0; k <= k1; ++k) {
@@ -272,7 +271,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
         if (!std::isfinite(y)) continue;
         sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
       }
-      if (m < 4) continue;
+      if (m < 4) return;
       const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
       const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
       if (score > best_score) {
@@ -280,7 +279,12 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
         best_gain = vx > 0 ? cov / vx : 1.0;
         best_offset = (sy - best_gain * sx) / m;
       }
-    }
+    };
+    for (int s = -params.search_radius; s <= params.search_radius; ++s)
+      try_shift(predicted_shift + s);
+    const double coarse = best_d;
+    for (int q = -3; q <= 3; ++q)
+      if (q != 0) try_shift(coarse + 0.25 * q);
 
     if (best_score <= -2) return std::nullopt;
   } else {
@@ -369,7 +373,8 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
     if (std::abs(step[0]) > params.search_radius + 2.0) return std::nullopt;
-    if (std::abs(step[0]) < 1e-6 && it > 3) break;
+    // 1e-4 row: two orders below the accuracy sought; more iterations only cost time
+    if (std::abs(step[0]) < 1e-4 && it > 2) break;
   }
   return r;
 }

@@ -549,11 +549,17 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   // Exposure: the one (0 to a whole frame period) whose deblurred reference and blurred
   // registration fit the frames best, one trial refinement pass each.
   double exposure = 0;
-  if (opt.fit_motion_blur) {
+  double fastest = 0;  // rows per frame
+  update_blur(1.0);
+  for (double v : piston_blur) fastest = std::max(fastest, v);
+  if (opt.fit_motion_blur && fastest > 0.5) {  // under half a row of travel, nothing to model
     double best_cost = std::numeric_limits<double>::infinity();  // residual RMS
     for (double trial : {0.0, 0.25, 0.5, 0.75, 1.0}) {
       update_blur(trial);
+      // every third frame is enough to rank the exposures (and a third of the cost)
       auto regs = piston_regs;
+      for (std::size_t i = 0; i < regs.size(); ++i)
+        if (i % 3 != 0) regs[i].reset();
       auto stacked = StackReference(piston_profiles, regs, piston_ref, piston_win, kSpacing,
                                     nullptr, nullptr, &piston_blur);
       if (!stacked) break;
