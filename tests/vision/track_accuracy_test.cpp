@@ -69,9 +69,8 @@ const Case kCases[] = {
     {"defocus", [](RenderSettings& s) { s.blur_sigma_px = 1.5; }, ".mkv", 0.07, 0.14},  // 0.033
     {"roll", [](RenderSettings& s) { s.roll_deg = 1.5; }, ".mkv", 0.03, 0.07},          // 0.014 px
     // Barrel distortion: rows sampled off the pixel grid (bilinear across a sharp face) give a
-    // phase error that the rigid reference cannot absorb: 0.060 px RMS, max 0.14 px, and Q at
-    // 1.06 % RMS -- just over issue 7's 1 % bar (open, reported).
-    {"distortion", [](RenderSettings& s) { s.k1 = -0.03; }, ".mkv", 0.1, 0.2, 0.013},
+    // phase error that the rigid reference cannot absorb: 0.060 px RMS, max 0.14 px; Q 0.59 %.
+    {"distortion", [](RenderSettings& s) { s.k1 = -0.03; }, ".mkv", 0.1, 0.2},
     {"streaks", [](RenderSettings& s) { s.streaks = 2; }, ".mkv", 0.03, 0.06},  // 0.013 px
     // Grains stuck on the glass: 0.037 px RMS, max 0.11 px (they make a small exposure fit a
     // little better, which the tracker then models)
@@ -111,7 +110,11 @@ TEST(TrackCalibration, InfersScaleAndBaseFromTheImage) {
   const silotwin::Run run = MakeMeasurementRun(tr, blind, "autocal");
   const Accuracy a = Compare(run, truth);
   SCOPED_TRACE(Describe(a));
-  EXPECT_LE(a.h_max_mm, 0.12);
+  // issue 7's bar
+  EXPECT_LE(a.h_max_mm, 0.1);
+  RecordProperty("h_max_mm", std::to_string(a.h_max_mm));
+  RecordProperty("mm_per_px", std::to_string(cal.mm_per_px));
+  RecordProperty("base_y_px", std::to_string(cal.base_y_px));
 }
 
 }  // namespace

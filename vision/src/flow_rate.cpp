@@ -26,7 +26,7 @@ double Median(std::vector<double> v) {
 // Least-squares polynomial of `degree` in (t - t0) over frames [i - m, i + m] (clipped, NaN
 // skipped); returns the coefficients c[0..degree] or false if too few points.
 bool LocalFit(const std::vector<double>& t, const std::vector<double>& h, int i, int m, int degree,
-              double c[4]) {
+              double c[4], double* top_variance = nullptr) {
   const int n = static_cast<int>(t.size());
   const int a = std::max(0, i - m), b = std::min(n - 1, i + m);
   const int p = degree + 1;
@@ -48,6 +48,8 @@ bool LocalFit(const std::vector<double>& t, const std::vector<double>& h, int i,
   cv::Mat x;
   if (!cv::solve(A, g, x, cv::DECOMP_SVD)) return false;
   for (int j = 0; j < p; ++j) c[j] = x.at<double>(j);
+  // variance of the highest coefficient per unit variance of h: (A^-1)_pp
+  if (top_variance) *top_variance = cv::Mat(A.inv(cv::DECOMP_SVD)).at<double>(p - 1, p - 1);
   return true;
 }
 
@@ -75,34 +77,36 @@ FlowEstimate EstimateFlowRate(const std::vector<double>& t, const std::vector<do
   out.h_noise_mm = std::isfinite(mad) ? 1.4826 * mad / std::sqrt(20.0) : 0.0;
   const double sigma = std::max(out.h_noise_mm, 1e-9);
 
-  // h''' from a wide local cubic, median-smoothed over the same window (its own noise is large).
+  // h''' from a wide local cubic, less twice its own standard error: the estimate's noise alone
+  // (large: a third derivative) would otherwise pass for curvature and shrink the window where
+  // the flow is steady (bench/README.md, the derivative study: fixed 8-12 frame windows beat an
+  // adaptive one that read noise as h''').
   std::vector<double> h3(t.size(), 0.0);
   for (int i = 0; i < n; ++i) {
-    double c[4];
-    if (LocalFit(t, h, i, opt.curvature_half_window, 3, c))
-      h3[static_cast<std::size_t>(i)] = 6 * c[3];
+    double c[4], var3 = 0;
+    if (LocalFit(t, h, i, opt.curvature_half_window, 3, c, &var3))
+      h3[static_cast<std::size_t>(i)] =
+          std::max(0.0, 6 * std::abs(c[3]) - 2 * 6 * sigma * std::sqrt(std::max(0.0, var3)));
   }
-  std::vector<double> h3_smooth(t.size(), 0.0);
-  for (int i = 0; i < n; ++i) {
-    // the largest |h'''| nearby: the bias bound must hold where the motion changes abruptly
-    double worst = 0;
-    for (int k = std::max(0, i - opt.max_half_window);
-         k <= std::min(n - 1, i + opt.max_half_window); ++k)
-      worst = std::max(worst, std::abs(h3[static_cast<std::size_t>(k)]));
-    h3_smooth[static_cast<std::size_t>(i)] = worst;
-  }
-
   for (int i = 0; i < n; ++i) {
     const auto u = static_cast<std::size_t>(i);
     if (!std::isfinite(h[u])) continue;
     double best_mse = std::numeric_limits<double>::infinity(), best_slope = kNaN;
     int best_m = 0;
+    // the bias bound holds for the largest |h'''| the window itself spans (an abrupt change
+    // inside it, not merely nearby, is what a quadratic cannot follow)
+    double worst = 0;
+    for (int k = std::max(0, i - opt.min_half_window);
+         k <= std::min(n - 1, i + opt.min_half_window); ++k)
+      worst = std::max(worst, h3[static_cast<std::size_t>(k)]);
     for (int m = opt.min_half_window; m <= opt.max_half_window; ++m) {
+      if (i - m >= 0) worst = std::max(worst, h3[static_cast<std::size_t>(i - m)]);
+      if (i + m < n) worst = std::max(worst, h3[static_cast<std::size_t>(i + m)]);
       double c[4];
       if (!LocalFit(t, h, i, m, 2, c)) continue;
       const double s2 = static_cast<double>(m) * (m + 1) * (2 * m + 1) / 3.0;  // sum k^2
       const double var = sigma * sigma / (dt * dt * s2);
-      const double bias = h3_smooth[u] * dt * dt * (3.0 * m * m + 3.0 * m - 1.0) / 30.0;
+      const double bias = worst * dt * dt * (3.0 * m * m + 3.0 * m - 1.0) / 30.0;
       const double mse = var + bias * bias;
       if (mse < best_mse) best_mse = mse, best_slope = c[1], best_m = m;
     }
