@@ -107,5 +107,28 @@ TEST_F(TrackInputs, FolderWithoutImagesIsAnInputError) {
   EXPECT_THROW(VideoSource::Open(dir_ / "nothing", 25.0), InputError);
 }
 
+// The bundled unforced sample (data_samples/unforced: a 20 mm tube at 0.2 mm/px, H.264, noise,
+// flicker, roll 0.6 deg, streaks) tracked without its [camera] mm_per_px and base_y_px: the
+// tracker must find the base plate and the scale itself, and agree with the keys the file gives.
+TEST(TrackSample, InfersTheUnforcedSamplesCameraFromTheImage) {
+  const std::filesystem::path dir =
+      std::filesystem::path(SILOTWIN_SOURCE_DIR) / "data_samples" / "unforced";
+  std::ifstream in(dir / "experiment.toml");
+  std::string text, line;
+  while (std::getline(in, line))
+    if (line.rfind("mm_per_px", 0) != 0 && line.rfind("base_y_px", 0) != 0) text += line + "\n";
+  const Experiment blind = ParseExperiment(text, "unforced_without_camera.toml");
+  ASSERT_FALSE(blind.camera.mm_per_px.has_value());
+  const TrackResult tr = TrackVideo(dir / "video_1.mp4", blind);
+  const auto& cal = tr.calibration;
+  SCOPED_TRACE(cal.Summary());
+  EXPECT_EQ(cal.base_source, "inferred");
+  // the file's keys: 0.2 mm/px, base at row 440 (the renderer's exact camera)
+  EXPECT_NEAR(cal.mm_per_px, 0.2, 0.002);
+  EXPECT_NEAR(cal.base_y_px, 440.0, 0.5);
+  RecordProperty("mm_per_px", std::to_string(cal.mm_per_px));
+  RecordProperty("base_y_px", std::to_string(cal.base_y_px));
+}
+
 }  // namespace
 }  // namespace silotwin::vision
