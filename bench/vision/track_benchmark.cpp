@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -44,6 +45,8 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
+// Process CPU seconds (all threads): on a shared machine the fair cost, beside the wall time.
+double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
 Experiment BenchExperiment(double mm_per_px, double base_y_px) {
   return ParseExperiment(fmt::format(R"(name = "bench"
@@ -216,8 +219,10 @@ int main(int argc, char** argv) {
                                {8, Codec::kH264, ".mp4", "8 + H.264"}};
   if (quick) noises.resize(2);
   std::vector<std::string> study;
-  fmt::print("| size | noise (gray levels) | method | RMS px | max px | fps | vs decode |\n");
-  fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
+  fmt::print(
+      "| size | noise (gray levels) | method | RMS px | max px | fps | vs decode | CPU ms/frame "
+      "|\n");
+  fmt::print("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const Size& sz : sizes) {
     if (!only.empty() && only != fmt::format("{}x{}", sz.size.width, sz.size.height)) continue;
     const Experiment e = BenchExperiment(sz.mm_per_px, sz.base_y_px);
@@ -231,12 +236,15 @@ int main(int argc, char** argv) {
       const Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, video);
       const auto& yt = truth.at("piston_y_px").values;
       const double frames = static_cast<double>(truth.rows());
+      double cpu0 = CpuSeconds();
       auto row = [&](const char* method, const Errors& err, double seconds, double decode_fps) {
         const double fps = frames / seconds;
-        fmt::print("| {}x{} | {} | {} | {} | {} | {:.0f} | {} |\n", sz.size.width, sz.size.height,
-                   n.label, method, err.rms < 0 ? "-" : fmt::format("{:.4f}", err.rms),
+        const double cpu_ms = 1e3 * (CpuSeconds() - cpu0) / frames;
+        fmt::print("| {}x{} | {} | {} | {} | {} | {:.0f} | {} | {:.2f} |\n", sz.size.width,
+                   sz.size.height, n.label, method,
+                   err.rms < 0 ? "-" : fmt::format("{:.4f}", err.rms),
                    err.rms < 0 ? "-" : fmt::format("{:.4f}", err.max), fps,
-                   decode_fps > 0 ? fmt::format("{:.0f} %", 100 * fps / decode_fps) : "-");
+                   decode_fps > 0 ? fmt::format("{:.0f} %", 100 * fps / decode_fps) : "-", cpu_ms);
         std::fflush(stdout);
         return fps;
       };
@@ -244,6 +252,7 @@ int main(int argc, char** argv) {
       double decode_s = 1e9;
       for (int rep = 0; rep < 2; ++rep) {
         const auto t0 = Clock::now();
+        cpu0 = CpuSeconds();
         auto src = VideoSource::Open(video, 25.0);
         Frame f;
         while (src->Read(f)) {
@@ -258,6 +267,7 @@ int main(int argc, char** argv) {
         Errors err;
         for (int rep = 0; rep < 2; ++rep) {
           const auto t0 = Clock::now();
+          cpu0 = CpuSeconds();
           const TrackResult tr = TrackVideo(video, e, opt);
           best = std::min(best, Since(t0));
           std::vector<double> y;
@@ -271,6 +281,7 @@ int main(int argc, char** argv) {
         TrackOptions opt;
         opt.refine_passes = passes;
         const auto t0 = Clock::now();
+        cpu0 = CpuSeconds();
         const TrackResult tr = TrackVideo(video, e, opt);
         const double secs = Since(t0);
         std::vector<double> y;
@@ -291,12 +302,14 @@ int main(int argc, char** argv) {
       }
       {
         const auto t0 = Clock::now();
+        cpu0 = CpuSeconds();
         const auto y = EdgeTracker(video, e, yt.front());
         const double secs = Since(t0);
         row("edge baseline (gradient peak)", Compare(y, yt), secs, decode_fps);
       }
       {
         const auto t0 = Clock::now();
+        cpu0 = CpuSeconds();
         const auto y = KcfTracker(video, e, yt.front());
         const double secs = Since(t0);
         row("OpenCV TrackerKCF", Compare(y, yt), secs, decode_fps);

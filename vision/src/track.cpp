@@ -363,19 +363,26 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
                      static_cast<double>(std::max(0, r0))};
     // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
-    // strong edges cannot capture it) and a search around the prediction (recovers from sudden
-    // starts); the one whose rows fit better wins.
-    auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
-                               predicted, opt.registration);
-    std::optional<Registration> reg = search_reg;
+    // strong edges cannot capture it) and, unless that fits as well as usual, a search around
+    // the prediction (recovers from sudden starts); the one whose rows fit better wins.
+    auto misfit = [](const Registration& r) {
+      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
+    };
+    std::optional<Registration> reg, direct_reg;
     if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
       direct.search_radius = 0;
-      auto direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
-                                 sp.origin, predicted, direct);
-      auto misfit = [](const Registration& r) {
-        return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-      };
+      direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
+                            predicted, direct);
+      // a direct fit as good as the typical frame's needs no search (half the per-frame cost)
+      if (direct_reg && direct_reg->inlier_fraction > 0.95 &&
+          direct_reg->residual_rms < 1.5 * typical_residual)
+        reg = direct_reg;
+    }
+    if (!reg) {
+      auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
+                                 sp.origin, predicted, opt.registration);
+      reg = search_reg;
       if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
         reg = direct_reg;
     }
