@@ -374,8 +374,9 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       direct.search_radius = 0;
       direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
                             predicted, direct);
-      // a direct fit as good as the typical frame's needs no search (half the per-frame cost)
-      if (direct_reg && direct_reg->inlier_fraction > 0.95 &&
+      // a direct fit as good as the typical frame's needs no search (half the per-frame cost);
+      // a wrong minimum a row off shows as outlier rows at the sharp faces (4 of ~100)
+      if (direct_reg && direct_reg->inlier_fraction > 0.985 &&
           direct_reg->residual_rms < 1.5 * typical_residual)
         reg = direct_reg;
     }
