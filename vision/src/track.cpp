@@ -673,6 +673,16 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
   const auto& cal = tr.calibration;
   const std::size_t n = tr.frames.size();
   std::vector<double> frame(n), t(n), y(n), yerr(n), bshift(n), h(n), quality(n);
+  // base_shift_px is measured from frame 0. A base row from the experiment file is the rig at
+  // rest, the centre of any shake, so h is measured from the base's median displacement; an
+  // inferred base row is frame 0's own.
+  double rest_shift = 0;
+  if (cal.base_source == "experiment" && n > 0) {
+    std::vector<double> shifts;
+    for (const TrackedFrame& f : tr.frames) shifts.push_back(f.base_shift_px);
+    std::nth_element(shifts.begin(), shifts.begin() + static_cast<long>(n / 2), shifts.end());
+    rest_shift = shifts[n / 2];
+  }
   for (std::size_t i = 0; i < n; ++i) {
     const TrackedFrame& f = tr.frames[i];
     frame[i] = f.frame;
@@ -680,7 +690,7 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
     y[i] = f.piston_y_px;
     yerr[i] = f.piston_y_err_px;
     bshift[i] = f.base_shift_px;
-    h[i] = (cal.base_y_px + f.base_shift_px - f.piston_y_px) * cal.mm_per_px;
+    h[i] = (cal.base_y_px + f.base_shift_px - rest_shift - f.piston_y_px) * cal.mm_per_px;
     quality[i] = f.inlier_fraction;
   }
   const double rel = cal.mm_per_px_sigma / cal.mm_per_px;
