@@ -125,6 +125,90 @@ static double Eval(const std::vector<double>& c, double x, bool derivative) {
   return v;
 }
 
+CubicSpline CubicSpline::FromCoefficients(std::vector<double> coefficients, double origin,
+                                          double spacing) {
+  CubicSpline s;
+  s.coefficients_ = std::move(coefficients);
+  s.origin_ = origin;
+  s.spacing_ = spacing;
+  return s;
+}
+
+CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
+                           double end, double spacing, double smoothing,
+                           const std::vector<double>* blur_rows) {
+  // Coefficients k = 0..n-1 at origin + k * spacing, two knots beyond [begin, end] on each side,
+  // so that no sample's four basis functions reach the mirrored boundary.
+  double max_blur = 0;
+  if (blur_rows)
+    for (double L : *blur_rows) max_blur = std::max(max_blur, L);
+  // A sample touches coefficients k-1..k+2 (band 3), plus the knots its blur box spans; the
+  // knots beyond [begin, end] also cover the boxes of the outermost samples.
+  const int reach = static_cast<int>(std::ceil(0.5 * max_blur / spacing));
+  const double origin = begin - (2 + reach) * spacing;
+  const int n = static_cast<int>(std::ceil((end - origin) / spacing)) + 3 + reach;
+  const int kBand = 3 + 2 * reach;
+  std::vector<double> A(static_cast<std::size_t>(n) * (kBand + 1), 0.0),
+      b(static_cast<std::size_t>(n), 0.0);
+  auto a = [&](int i, int j) -> double& {  // lower band, j <= i
+    return A[static_cast<std::size_t>(i) * (kBand + 1) + static_cast<std::size_t>(i - j)];
+  };
+  int used = 0;
+  std::vector<double> row(static_cast<std::size_t>(kBand + 1));
+  for (std::size_t s = 0; s < x.size(); ++s) {
+    if (!std::isfinite(x[s]) || !std::isfinite(v[s]) || x[s] < begin || x[s] > end) continue;
+    // the sample's design row: basis weights averaged over its blur box
+    const BoxBlur box(blur_rows ? (*blur_rows)[s] : 0.0);
+    const int first = static_cast<int>(std::floor((x[s] - origin) / spacing)) - 1 - reach;
+    std::fill(row.begin(), row.end(), 0.0);
+    for (int p = 0; p < box.points(); ++p) {
+      const double u = (x[s] + box.Offset(p) - origin) / spacing, fk = std::floor(u);
+      const int k = static_cast<int>(fk);
+      double w[4], dw[4];
+      Bspline3(u - fk, w, dw);
+      for (int i = 0; i < 4; ++i)
+        row[static_cast<std::size_t>(k - 1 + i - first)] += w[i] / box.points();
+    }
+    for (int i = 0; i <= kBand; ++i) {
+      const double ri = row[static_cast<std::size_t>(i)];
+      if (ri == 0) continue;
+      b[static_cast<std::size_t>(first + i)] += ri * v[s];
+      for (int j = 0; j <= i; ++j) a(first + i, first + j) += ri * row[static_cast<std::size_t>(j)];
+    }
+    ++used;
+  }
+  // Second-difference penalty lambda sum (c[k-1] - 2 c[k] + c[k+1])^2 (D^T D has band 2).
+  const double lambda = smoothing * std::max(1.0, static_cast<double>(used)) / n;
+  for (int k = 1; k + 1 < n; ++k) {
+    const int idx[3] = {k - 1, k, k + 1};
+    const double d[3] = {1, -2, 1};
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j) a(idx[i], idx[j]) += lambda * d[i] * d[j];
+  }
+  for (int k = 0; k < n; ++k) a(k, k) += 1e-12 * (1.0 + lambda);  // keeps empty ends definite
+  // Banded Cholesky L L^T, then the two triangular solves.
+  for (int i = 0; i < n; ++i) {
+    for (int j = std::max(0, i - kBand); j <= i; ++j) {
+      double sum = a(i, j);
+      for (int k = std::max(0, i - kBand); k < j; ++k) sum -= a(i, k) * a(j, k);
+      a(i, j) = i == j ? std::sqrt(std::max(sum, 1e-300)) : sum / a(j, j);
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    double sum = b[static_cast<std::size_t>(i)];
+    for (int k = std::max(0, i - kBand); k < i; ++k)
+      sum -= a(i, k) * b[static_cast<std::size_t>(k)];
+    b[static_cast<std::size_t>(i)] = sum / a(i, i);
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double sum = b[static_cast<std::size_t>(i)];
+    for (int k = i + 1; k <= std::min(n - 1, i + kBand); ++k)
+      sum -= a(k, i) * b[static_cast<std::size_t>(k)];
+    b[static_cast<std::size_t>(i)] = sum / a(i, i);
+  }
+  return CubicSpline::FromCoefficients(std::move(b), origin, spacing);
+}
+
 double CubicSpline::value(double x) const {
   return Eval(coefficients_, (x - origin_) / spacing_, false);
 }
@@ -134,12 +218,35 @@ double CubicSpline::derivative(double x) const {
 
 // ---- registration ----
 
+BoxBlur::BoxBlur(double length) : length_(std::max(0.0, length)) {
+  points_ = std::max(1, static_cast<int>(std::ceil(length_ / 0.25)));
+}
+double BoxBlur::Offset(int j) const { return ((j + 0.5) / points_ - 0.5) * length_; }
+double BoxBlur::Value(const CubicSpline& s, double x) const {
+  if (points_ == 1) return s.value(x);
+  double v = 0;
+  for (int j = 0; j < points_; ++j) v += s.value(x + Offset(j));
+  return v / points_;
+}
+double BoxBlur::Derivative(const CubicSpline& s, double x) const {
+  if (points_ == 1) return s.derivative(x);
+  double v = 0;
+  for (int j = 0; j < points_; ++j) v += s.derivative(x + Offset(j));
+  return v / points_;
+}
+
 std::optional<Registration> Register(const CubicSpline& reference, double ref_first,
                                      double ref_last, const std::vector<double>& current,
                                      double current_origin, double predicted_shift,
                                      const RegistrationParams& params) {
   const int n = static_cast<int>(current.size());
   auto cur = [&](int k) { return current[static_cast<std::size_t>(k)]; };
+  // Motion blur: the frame integrates the moving profile over the exposure, a box of blur_rows
+  // centred on the mid-exposure position, so the model is the reference averaged over that box
+  // (midpoint rule, points a quarter row apart at most).
+  const BoxBlur blur(params.blur_rows);
+  auto ref_value = [&](double x) { return blur.Value(reference, x); };
+  auto ref_slope = [&](double x) { return blur.Derivative(reference, x); };
   // Rows of `current` that see reference rows [ref_first, ref_last] at shift d.
   auto rows_for = [&](double d, int& k0, int& k1) {
     k0 = std::max(0, static_cast<int>(std::ceil(ref_first + d - current_origin)));
@@ -149,23 +256,22 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
 
   double best_d = predicted_shift, best_gain = 1, best_offset = 0;
   if (params.search_radius > 0) {
-    // 1) integer search: best normalised cross-correlation near the prediction.
+    // 1) search: best normalised cross-correlation near the prediction, in whole rows and then
+    // in quarter rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
+    // robust weights' reach even for a sharp face.
     double best_score = -2;
-    // quarter-row steps: the Gauss-Newton start is then within 1/8 row, inside the robust
-    // weights' reach even for a sharp face
-    for (int s = -4 * params.search_radius; s <= 4 * params.search_radius; ++s) {
-      const double d = predicted_shift + 0.25 * s;
+    auto try_shift = [&](double d) {
       int k0, k1;
       rows_for(d, k0, k1);
-      if (k1 - k0 < 0.8 * span) continue;
+      if (k1 - k0 < 0.8 * span) return;
       double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
       int m = 0;
       for (int k = k0; k <= k1; ++k) {
-        const double y = cur(k), x = reference.value(current_origin + k - d);
+        const double y = cur(k), x = ref_value(current_origin + k - d);
         if (!std::isfinite(y)) continue;
         sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
       }
-      if (m < 4) continue;
+      if (m < 4) return;
       const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
       const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
       if (score > best_score) {
@@ -173,7 +279,12 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
         best_gain = vx > 0 ? cov / vx : 1.0;
         best_offset = (sy - best_gain * sx) / m;
       }
-    }
+    };
+    for (int s = -params.search_radius; s <= params.search_radius; ++s)
+      try_shift(predicted_shift + s);
+    const double coarse = best_d;
+    for (int q = -3; q <= 3; ++q)
+      if (q != 0) try_shift(coarse + 0.25 * q);
 
     if (best_score <= -2) return std::nullopt;
   } else {
@@ -183,7 +294,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     rows_for(predicted_shift, k0, k1);
     std::vector<std::pair<double, double>> xy;
     for (int k = k0; k <= k1; ++k) {
-      const double y = cur(k), x = reference.value(current_origin + k - predicted_shift);
+      const double y = cur(k), x = ref_value(current_origin + k - predicted_shift);
       if (std::isfinite(y)) xy.emplace_back(x, y);
     }
     if (xy.size() < 6) return std::nullopt;
@@ -217,7 +328,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
     for (int k = k0; k <= k1; ++k) {
       const double x = current_origin + k - r.shift;
-      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * reference.value(x) + r.offset);
+      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * ref_value(x) + r.offset);
     }
     // robust scale: 1.4826 MAD of the residuals (recomputed every iteration, floored)
     std::vector<double> absr;
@@ -240,7 +351,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
       const double x = current_origin + k - r.shift;
-      const double J[3] = {r.gain * reference.derivative(x), reference.value(x), 1.0};
+      const double J[3] = {r.gain * ref_slope(x), ref_value(x), 1.0};
       for (int i = 0; i < 3; ++i) {
         g[i] += w * J[i] * e;
         for (int j = 0; j < 3; ++j) A[i][j] += w * J[i] * J[j];
@@ -262,7 +373,8 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
     if (std::abs(step[0]) > params.search_radius + 2.0) return std::nullopt;
-    if (std::abs(step[0]) < 1e-6 && it > 3) break;
+    // 1e-4 row: two orders below the accuracy sought; more iterations only cost time
+    if (std::abs(step[0]) < 1e-4 && it > 2) break;
   }
   return r;
 }
@@ -346,6 +458,69 @@ double EdgeMidCrossing(const std::vector<double>& s, double origin, double spaci
     if (std::abs(x - near) < best_dist) best_dist = std::abs(x - near), best = x;
   }
   return best;
+}
+
+}  // namespace silotwin::vision
+
+namespace silotwin::vision {
+
+namespace {
+// Pixel-box average of a unit step blurred by a Gaussian of sigma, at offset t from the edge.
+double SampledBlurredStep(double t, double sigma) {
+  auto integral = [sigma](double u) {  // integral of Phi(u' / sigma) du' up to u
+    if (sigma <= 1e-6) return std::max(0.0, u);
+    const double z = u / sigma;
+    return u * 0.5 * std::erfc(-z / std::sqrt(2.0)) +
+           sigma * std::exp(-0.5 * z * z) / std::sqrt(2 * 3.14159265358979323846);
+  };
+  return integral(t + 0.5) - integral(t - 0.5);
+}
+}  // namespace
+
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width) {
+  constexpr double kStep = 0.1;  // samples of the continuous profile, rows
+  std::vector<double> xs, vs;
+  for (double x = near - half_width; x <= near + half_width + 1e-9; x += kStep) {
+    xs.push_back(x - near);
+    vs.push_back(profile.value(x));
+  }
+  // Variable projection: for each (c, sigma) the linear part (A, B, C) in closed form.
+  auto sse = [&](double c, double sigma) {
+    cv::Matx33d M = cv::Matx33d::zeros();
+    cv::Vec3d g(0, 0, 0);
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const cv::Vec3d f(1.0, xs[i], SampledBlurredStep(xs[i] - c, sigma));
+      M += f * f.t();
+      g += f * vs[i];
+    }
+    cv::Vec3d p;
+    if (!cv::solve(M, g, p, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::infinity();
+    double s = 0;
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * SampledBlurredStep(xs[i] - c, sigma));
+      s += r * r;
+    }
+    return s;
+  };
+  const double reach = half_width - 1.5;
+  double best = std::numeric_limits<double>::infinity(), bc = 0, bs = 0;
+  for (double c = -reach; c <= reach + 1e-9; c += 0.05)
+    for (double sigma = 0; sigma <= 3.0 + 1e-9; sigma += 0.25)
+      if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma;
+  // Refinement: shrinking pattern search around the grid minimum.
+  for (double dc = 0.025, ds = 0.12; dc > 1e-4; dc *= 0.5, ds *= 0.5) {
+    bool moved = true;
+    while (moved) {
+      moved = false;
+      for (auto [c, sigma] :
+           {std::pair{bc + dc, bs}, {bc - dc, bs}, {bc, bs + ds}, {bc, bs - ds}}) {
+        if (sigma < 0) continue;
+        if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma, moved = true;
+      }
+    }
+  }
+  if (std::abs(bc) >= reach - 1e-6) return std::numeric_limits<double>::quiet_NaN();
+  return near + bc;
 }
 
 }  // namespace silotwin::vision

@@ -111,40 +111,53 @@ struct Window {
   double first = 0, last = 0;  // reference rows registered
 };
 
-// Super-resolved reference: every frame's samples at their registered positions, normalised by
-// gain and offset, averaged in bins of `spacing` rows. Empty if some bin gets no sample.
+// Super-resolved reference: every frame's rows at their registered positions, normalised by gain
+// and offset, fitted by a least-squares B-spline with knots `spacing` rows apart (FitCubicSpline).
+// Rows far from the previous fit (an occluder) are left out. Empty if more than a tenth of the
+// knot intervals get fewer than two samples (the piston did not cross enough sub-pixel phases).
 std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& profiles,
                                           const std::vector<std::optional<Registration>>& regs,
                                           const CubicSpline& old_reference, Window w,
                                           double spacing, std::vector<double>* samples_out,
-                                          double* origin_out) {
-  const double lo = w.first - 3, hi = w.last + 3;
+                                          double* origin_out,
+                                          const std::vector<double>* blur = nullptr) {
+  // The window the registration reads, plus half a row for the spline's support.
+  const double lo = w.first - 0.5, hi = w.last + 0.5;
   if (!(hi > lo)) return std::nullopt;
   const int bins = static_cast<int>(std::ceil((hi - lo) / spacing)) + 1;
-  std::vector<double> sum(static_cast<std::size_t>(bins), 0.0), count(sum.size(), 0.0);
+  std::vector<double> count(static_cast<std::size_t>(bins), 0.0), xs, vs, ls;
   for (std::size_t f = 0; f < profiles.size(); ++f) {
     if (!regs[f]) continue;
     const Registration& r = *regs[f];
+    const double blur_rows = blur ? (*blur)[f] : 0.0;
+    const BoxBlur box(blur_rows);
     const double tol = std::max(6.0 * r.residual_rms, 0.05);  // drops occluded rows only
     for (std::size_t k = 0; k < profiles[f].values.size(); ++k) {
       const double v = profiles[f].values[k];
       if (!std::isfinite(v)) continue;
       const double x = profiles[f].origin + static_cast<double>(k) - r.shift;
       if (x < lo || x > hi) continue;
-      if (std::abs(v - (r.gain * old_reference.value(x) + r.offset)) > tol) continue;
+      if (std::abs(v - (r.gain * box.Value(old_reference, x) + r.offset)) > tol) continue;
       const int b = static_cast<int>(std::lround((x - lo) / spacing));
       if (b < 0 || b >= bins) continue;
-      sum[static_cast<std::size_t>(b)] += (v - r.offset) / r.gain;
       count[static_cast<std::size_t>(b)] += 1;
+      xs.push_back(x);
+      vs.push_back((v - r.offset) / r.gain);
+      ls.push_back(blur_rows);
     }
   }
-  for (std::size_t b = 0; b < sum.size(); ++b) {
-    if (count[b] < 2) return std::nullopt;
-    sum[b] /= count[b];
+  // A piston that never moved leaves three bins in four empty; a few thin bins (rows dropped
+  // where a face passed behind an occluder, or blurred faces) the smoothing term bridges.
+  const auto thin = std::count_if(count.begin(), count.end(), [](double c) { return c < 2; });
+  if (thin > bins / 10) return std::nullopt;
+  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing, 1e-3, blur ? &ls : nullptr);
+  if (samples_out) {
+    samples_out->resize(static_cast<std::size_t>(bins));
+    for (int b = 0; b < bins; ++b)
+      (*samples_out)[static_cast<std::size_t>(b)] = fit.value(lo + b * spacing);
   }
-  if (samples_out) *samples_out = sum;
   if (origin_out) *origin_out = lo;
-  return CubicSpline(sum, lo, spacing);
+  return fit;
 }
 
 // Bounded queue between the decoding thread and the tracker.
@@ -358,19 +371,27 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
                      static_cast<double>(std::max(0, r0))};
     // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
-    // strong edges cannot capture it) and a search around the prediction (recovers from sudden
-    // starts); the one whose rows fit better wins.
-    auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
-                               predicted, opt.registration);
-    std::optional<Registration> reg = search_reg;
+    // strong edges cannot capture it) and, unless that fits as well as usual, a search around
+    // the prediction (recovers from sudden starts); the one whose rows fit better wins.
+    auto misfit = [](const Registration& r) {
+      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
+    };
+    std::optional<Registration> reg, direct_reg;
     if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
       direct.search_radius = 0;
-      auto direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
-                                 sp.origin, predicted, direct);
-      auto misfit = [](const Registration& r) {
-        return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-      };
+      direct_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values, sp.origin,
+                            predicted, direct);
+      // a direct fit as good as the typical frame's needs no search (half the per-frame cost);
+      // a wrong minimum a row off shows as outlier rows at the sharp faces (4 of ~100)
+      if (direct_reg && direct_reg->inlier_fraction > 0.985 &&
+          direct_reg->residual_rms < 1.5 * typical_residual)
+        reg = direct_reg;
+    }
+    if (!reg) {
+      auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
+                                 sp.origin, predicted, opt.registration);
+      reg = search_reg;
       if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
         reg = direct_reg;
     }
@@ -446,14 +467,37 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   double ref_origin = 0;
   double bottom_in_ref = faces.bottom, top_in_ref = faces.top;
   double bottom_sigma = faces.bottom_sigma, top_sigma = faces.top_sigma;
+  // Knots of the super-resolved reference: a quarter row (an eighth fits the noise, not the
+  // profile).
   constexpr double kSpacing = 0.25;
+  // Motion blur of each frame (rows): exposure x the piston's speed in rows per frame, from the
+  // current shifts; the exposure (fraction of the frame period) is fitted below.
+  std::vector<double> piston_blur(piston_profiles.size(), 0.0);
+  const std::vector<double> no_blur(base_profiles.size(), 0.0);
+  auto update_blur = [&](double exposure) {
+    const int n = static_cast<int>(piston_regs.size());
+    auto shift = [&](int i) {
+      return i >= 0 && i < n && piston_regs[static_cast<std::size_t>(i)]
+                 ? piston_regs[static_cast<std::size_t>(i)]->shift
+                 : kNaN;
+    };
+    for (int i = 0; i < n; ++i) {
+      double v = 0.5 * (shift(i + 1) - shift(i - 1));
+      if (!std::isfinite(v)) v = shift(i + 1) - shift(i);
+      if (!std::isfinite(v)) v = shift(i) - shift(i - 1);
+      piston_blur[static_cast<std::size_t>(i)] = std::isfinite(v) ? exposure * std::abs(v) : 0.0;
+    }
+  };
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                        std::vector<std::optional<Registration>>& regs) {
+                        std::vector<std::optional<Registration>>& regs,
+                        const std::vector<double>& blur) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;  // from the previous pass's shift
     for (std::size_t i = 0; i < ps.size(); ++i)
-      if (regs[i])
+      if (regs[i]) {
+        p.blur_rows = blur[i];
         regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
+      }
   };
   // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
   // minimum at a sudden start or behind an occluder) is registered again from that prediction.
@@ -462,8 +506,9 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   // bad frames behind an occluder need the wide fit (only for partly hidden frames: a quadratic
   // cannot follow the abrupt stop), single slips the close one.
   auto repair_pass = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                         std::vector<std::optional<Registration>>& regs, int reach,
-                         double threshold, double misfit_allowance, double below_quality) {
+                         std::vector<std::optional<Registration>>& regs,
+                         const std::vector<double>& blur, int reach, double threshold,
+                         double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
     auto misfit = [](const Registration& r) {
@@ -502,6 +547,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       auto& cur = regs[static_cast<std::size_t>(i)];
       const auto& prof = ps[static_cast<std::size_t>(i)];
       if (std::abs(cur->shift - pred) < threshold) continue;
+      p.blur_rows = blur[static_cast<std::size_t>(i)];
       auto again = Register(ref, w.first, w.last, prof.values, prof.origin, pred, p);
       if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
           misfit(*again) < misfit_allowance * misfit(*cur))
@@ -509,21 +555,67 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     }
   };
   auto repair_outliers = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
-                             std::vector<std::optional<Registration>>& regs) {
-    repair_pass(ref, w, ps, regs, 6, 1.0, 1.0, 0.95);
-    repair_pass(ref, w, ps, regs, 2, 0.3, 1.5, 2.0);
+                             std::vector<std::optional<Registration>>& regs,
+                             const std::vector<double>& blur) {
+    repair_pass(ref, w, ps, regs, blur, 6, 1.0, 1.0, 0.95);
+    repair_pass(ref, w, ps, regs, blur, 2, 0.3, 1.5, 2.0);
   };
-  repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
+  repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
+
+  // Exposure: the one (0 to a whole frame period) whose deblurred reference and blurred
+  // registration fit the frames best, one trial refinement pass each.
+  double exposure = 0;
+  double fastest = 0;  // rows per frame
+  update_blur(1.0);
+  for (double v : piston_blur) fastest = std::max(fastest, v);
+  if (opt.fit_motion_blur && fastest > 0.5) {  // under half a row of travel, nothing to model
+    double best_cost = std::numeric_limits<double>::infinity();  // residual RMS
+    for (double trial : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+      update_blur(trial);
+      // every third frame is enough to rank the exposures (and a third of the cost)
+      auto regs = piston_regs;
+      for (std::size_t i = 0; i < regs.size(); ++i)
+        if (i % 3 != 0) regs[i].reset();
+      auto stacked = StackReference(piston_profiles, regs, piston_ref, piston_win, kSpacing,
+                                    nullptr, nullptr, &piston_blur);
+      if (!stacked) break;
+      reregister(*stacked, piston_win, piston_profiles, regs, piston_blur);
+      double cost = 0;
+      int used = 0;
+      for (const auto& r : regs)
+        if (r) cost += r->residual_rms * r->residual_rms, ++used;
+      if (used == 0) break;
+      // A blur model must earn its place: 3 % less residual than the sharp one (noise alone lets
+      // a small exposure win by a fraction of a percent, and costs accuracy).
+      const double rms = std::sqrt(cost / used);
+      if (trial == 0.0 || rms < 0.97 * best_cost) best_cost = rms, exposure = trial;
+    }
+  }
+  result.exposure = exposure;
+
+  bool refined = false;
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
+    update_blur(exposure);
     auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
-                                  &ref_samples, &ref_origin);
+                                  &ref_samples, &ref_origin, &piston_blur);
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
-    reregister(piston_ref, piston_win, piston_profiles, piston_regs);
-    repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs);
-    // Faces on the stacked reference (bins of kSpacing rows: centroid in bin units).
+    refined = true;
+    reregister(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
+    repair_outliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur);
+    if (base_in_view && opt.track_base) {
+      if (auto sb = StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing, nullptr,
+                                   nullptr)) {
+        base_ref = *sb;
+        reregister(base_ref, base_win, base_profiles, base_regs, no_blur);
+      }
+    }
+  }
+
+  if (refined) {
+    // Faces on the super-resolved reference: a blurred step plus a line fitted around each.
     auto face = [&](double at, double& sigma) {
-      const double pos = EdgeMidCrossing(ref_samples, ref_origin, kSpacing, at);
+      const double pos = FitBlurredEdge(piston_ref, at);
       // plateau noise of the stacked reference over the edge's slope (contrast per row)
       const int c = static_cast<int>(std::lround((at - ref_origin) / kSpacing));
       const int w = static_cast<int>(2.0 / kSpacing);
@@ -537,13 +629,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     };
     const double b = face(faces.bottom, bottom_sigma), t = face(faces.top, top_sigma);
     if (std::isfinite(b) && std::isfinite(t)) bottom_in_ref = b, top_in_ref = t;
-    if (base_in_view && opt.track_base) {
-      if (auto sb = StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing, nullptr,
-                                   nullptr)) {
-        base_ref = *sb;
-        reregister(base_ref, base_win, base_profiles, base_regs);
-      }
-    }
   }
 
   // ---- calibration ----
@@ -596,6 +681,16 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
   const auto& cal = tr.calibration;
   const std::size_t n = tr.frames.size();
   std::vector<double> frame(n), t(n), y(n), yerr(n), bshift(n), h(n), quality(n);
+  // base_shift_px is measured from frame 0. A base row from the experiment file is the rig at
+  // rest, the centre of any shake, so h is measured from the base's median displacement; an
+  // inferred base row is frame 0's own.
+  double rest_shift = 0;
+  if (cal.base_source == "experiment" && n > 0) {
+    std::vector<double> shifts;
+    for (const TrackedFrame& f : tr.frames) shifts.push_back(f.base_shift_px);
+    std::nth_element(shifts.begin(), shifts.begin() + static_cast<long>(n / 2), shifts.end());
+    rest_shift = shifts[n / 2];
+  }
   for (std::size_t i = 0; i < n; ++i) {
     const TrackedFrame& f = tr.frames[i];
     frame[i] = f.frame;
@@ -603,7 +698,7 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
     y[i] = f.piston_y_px;
     yerr[i] = f.piston_y_err_px;
     bshift[i] = f.base_shift_px;
-    h[i] = (cal.base_y_px + f.base_shift_px - f.piston_y_px) * cal.mm_per_px;
+    h[i] = (cal.base_y_px + f.base_shift_px - rest_shift - f.piston_y_px) * cal.mm_per_px;
     quality[i] = f.inlier_fraction;
   }
   const double rel = cal.mm_per_px_sigma / cal.mm_per_px;

@@ -49,6 +49,9 @@ class CubicSpline {
  public:
   CubicSpline() = default;
   CubicSpline(std::vector<double> samples, double origin, double spacing = 1.0);
+  // The spline with these B-spline coefficients (coefficient k centred at origin + k * spacing).
+  static CubicSpline FromCoefficients(std::vector<double> coefficients, double origin,
+                                      double spacing);
   double value(double x) const;
   double derivative(double x) const;
   double begin() const { return origin_; }
@@ -59,6 +62,32 @@ class CubicSpline {
  private:
   std::vector<double> coefficients_;
   double origin_ = 0, spacing_ = 1;
+};
+
+// Least-squares cubic B-spline through scattered samples (x, v) on [begin, end] with knots every
+// `spacing`, with a small second-difference penalty (`smoothing`, relative to the mean sample
+// weight per knot) that only decides coefficients the samples leave open. The super-resolved
+// reference is this fit to every frame's rows at their registered positions: unlike averaging in
+// bins, it does not blur the profile by the bin width, so the reference stays the profile itself.
+// `blur_rows` (optional, one per sample): the sample is the profile averaged over a box of that
+// length centred on x (motion blur), so the fit deblurs.
+CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
+                           double end, double spacing, double smoothing = 1e-3,
+                           const std::vector<double>* blur_rows = nullptr);
+
+// Average over a box of `length` rows centred on x (motion blur during the exposure), by the
+// midpoint rule with points at most a quarter row apart.
+class BoxBlur {
+ public:
+  explicit BoxBlur(double length);
+  int points() const { return points_; }
+  double Offset(int j) const;  // of quadrature point j from the centre
+  double Value(const CubicSpline& s, double x) const;
+  double Derivative(const CubicSpline& s, double x) const;
+
+ private:
+  double length_;
+  int points_;
 };
 
 struct Registration {
@@ -74,6 +103,7 @@ struct RegistrationParams {
   int search_radius = 6;  // whole-row steps searched around the prediction
   int max_iterations = 30;
   double tukey_c = 4.685;     // Tukey biweight constant, in robust standard deviations
+  double blur_rows = 0;       // motion blur of this frame: box length in rows (see BoxBlur)
   double noise_floor = 0.01;  // least robust scale (intensity 0..1), ~2.5 8-bit levels: keeps
                               // interpolation error at sharp faces from counting as outliers
 };
@@ -98,6 +128,14 @@ double EdgeCentroid(const std::vector<double>& profile, int first, int last, dou
 // only through the medians (no lever arm as in the centroid). NaN if there is no crossing.
 double EdgeMidCrossing(const std::vector<double>& samples, double origin, double spacing,
                        double near, double inner = 1.5, double outer = 3.5);
+
+// Position of the edge near `near` on a continuous profile (the super-resolved reference): the
+// least-squares fit over [near - half_width, near + half_width] of a line plus an area-sampled
+// step (pixel box) blurred by a Gaussian of fitted width, A + B (y - near) + C S_sigma(y - c). The
+// line takes up the plateaus' texture and tilt, the blur any symmetric defocus, so the edge is
+// found where the step is, not where the profile crosses a level that texture moves. NaN if the
+// best fit puts the edge at the border of the search.
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width = 3.5);
 
 // Robust noise of a profile: 1.4826 MAD of second differences / sqrt(6) over [first, last].
 double ProfileNoise(const std::vector<double>& profile, int first, int last);
