@@ -236,6 +236,29 @@ double FreeSurface_m(const dem::Engine& e, double tube_radius, double cell) {
   return cells ? sum / cells : 0.0;
 }
 
+// The settled column's own packing (Beverloo's rho_b, the experiment file's "mass of the packed
+// column over its volume"): the grains whose centre lies in the slab 2 d < z < h - 2 d over the
+// slab's volume A_s (h - 4 d), so that the ordered layer on the base and the rough surface do not
+// bias it; the whole column below h when it is shorter than 6 d.
+struct ColumnPacking {
+  double parcels_per_m3 = 0;
+  double solid_fraction = 0;
+};
+ColumnPacking MeasureColumnPacking(const dem::Engine& e, double tube_radius, double h, double d) {
+  const bool slab = h > 6 * d;
+  const double z0 = slab ? 2 * d : 0.0, z1 = slab ? h - 2 * d : h;
+  const auto x = e.positions();
+  const auto r = e.radii();
+  double count = 0, solid = 0;
+  for (std::size_t i = 0; i < e.size(); ++i)
+    if (x[i].z > z0 && x[i].z < z1) {
+      count += 1;
+      solid += 4.0 / 3.0 * kPi * r[i] * r[i] * r[i];
+    }
+  const double volume = kPi * tube_radius * tube_radius * (z1 - z0);
+  return volume > 0 ? ColumnPacking{count / volume, solid / volume} : ColumnPacking{};
+}
+
 double ElasticEnergy(const dem::Tallies& t) { return t.elastic_normal_J + t.elastic_tangential_J; }
 double WorkIn(const dem::Tallies& t) { return t.work_gravity_J + t.work_load_J; }
 
@@ -258,6 +281,7 @@ struct Bookkeeping {
   double fill_time_s = 0;
   bool packing_reused = false;
   std::size_t parcels_at_open = 0;
+  ColumnPacking packing;              // of the column at the opening
   std::vector<dem::GrainId> counted;  // crossed, not yet removed
 };
 
@@ -284,6 +308,8 @@ void WriteBookkeeping(const h5::Group& g, const Bookkeeping& b) {
   set("fill_time_s", b.fill_time_s);
   set("packing_reused", b.packing_reused ? 1.0 : 0.0);
   set("parcels_at_open", static_cast<double>(b.parcels_at_open));
+  set("packing_parcels_per_m3", b.packing.parcels_per_m3);
+  set("packing_solid_fraction", b.packing.solid_fraction);
   g.write("counted", std::vector<std::int64_t>(b.counted.begin(), b.counted.end()));
 }
 
@@ -315,6 +341,8 @@ Bookkeeping ReadBookkeeping(const h5::Group& g) {
   b.fill_time_s = get("fill_time_s");
   b.packing_reused = get("packing_reused") != 0;
   b.parcels_at_open = static_cast<std::size_t>(get("parcels_at_open"));
+  b.packing.parcels_per_m3 = get("packing_parcels_per_m3");
+  b.packing.solid_fraction = get("packing_solid_fraction");
   for (std::int64_t id : g.read_int64("counted"))
     b.counted.push_back(static_cast<dem::GrainId>(id));
   return b;
@@ -520,12 +548,13 @@ void Simulation::open_orifice() {
   b_.el0 = ElasticEnergy(t_.engine.tallies());
   t_.engine.reset_tallies();
   b_.parcels_at_open = t_.engine.size();
+  b_.packing = MeasureColumnPacking(t_.engine, tube_radius_, b_.column_h_m, s_.parcel_diameter_m());
   b_.next_sample_s = 0;
   b_.last_sample_t = 0;
   b_.next_snapshot_s = t_.engine.time_s();
   b_.last_crossing_s = 0;
-  spdlog::info("orifice opened: {} parcels, column {:.2f} mm", b_.parcels_at_open,
-               1e3 * b_.column_h_m);
+  spdlog::info("orifice opened: {} parcels, column {:.2f} mm, packing fraction {:.3f}",
+               b_.parcels_at_open, 1e3 * b_.column_h_m, b_.packing.solid_fraction);
 }
 
 void Simulation::scan_crossings() {
@@ -733,6 +762,9 @@ void Simulation::write_outputs(bool finished) const {
   run.numbers["fill_time_s"] = b_.fill_time_s;
   run.numbers["settle_ke_per_parcel_J"] = b_.settle_ke;
   run.numbers["threads"] = s_.run.threads;
+  // The settled column's own bulk density (MeasureColumnPacking), beside the experiment file's.
+  run.numbers["packing_number_density_per_m3"] = b_.packing.parcels_per_m3 * s_.grains_per_parcel();
+  run.numbers["packing_fraction"] = b_.packing.solid_fraction;
   WriteRuns(o_.output, {run});
   if (o_.csv) WriteCsv(*o_.csv, run);
 }
