@@ -2,8 +2,9 @@ silotwin_add_tests(twin_tests
   SOURCES scene_test.cpp series_test.cpp snapshot_test.cpp simulate_test.cpp
   LIBS silotwin_twin
   LABELS twin)
-# Physics validations of a minute or more each (Beverloo, forced discharge, LIGGGHTS comparison).
+# Physics validations of a minute or more each (Beverloo, forced discharge, LIGGGHTS comparison);
+# the Beverloo fit is the calibration module's.
 silotwin_add_tests(twin_long_tests
   SOURCES simulate_long_test.cpp
-  LIBS silotwin_twin
+  LIBS silotwin_twin silotwin_calibration
   LABELS long)

@@ -28,6 +28,8 @@ struct SceneOptions {
   long long seed = 1;
   int threads = 1;
   double softening = 100;
+  double interval_s = 0.01;
+  double Q_window_s = 0.05;
 };
 
 class SimulateTest : public ::testing::Test {
@@ -54,10 +56,10 @@ class SimulateTest : public ::testing::Test {
         "experiment = \"{}\"\n[material]\nyoung_modulus_Pa = 70e6\npoisson_ratio = 0.25\n"
         "restitution = 0.95\nfriction = 0.5\n[time_step]\nfraction_of_limit = {}\n[fill]\n"
         "height_mm = {}\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\nstall_s = {}\n"
-        "threads = {}\n[output]\ninterval_s = 0.01\nQ_window_s = 0.05\n[scaling]\n"
+        "threads = {}\n[output]\ninterval_s = {}\nQ_window_s = {}\n[scaling]\n"
         "stiffness_softening = {}\n",
         exp, o.fraction, o.fill_mm, o.seed, o.until, o.duration_s, std::min(0.05, o.duration_s / 2),
-        o.threads, o.softening);
+        o.threads, o.interval_s, o.Q_window_s, o.softening);
     if (o.piston)
       text += fmt::format("[piston]\npresent = true\noverweight_g = {}\nsettle_s = 0.02\n",
                           o.overweight_g);
@@ -90,6 +92,32 @@ inline double GrainsOut(const silotwin::Run& r, double t0, double t1) {
         std::min<std::ptrdiff_t>(it - t.begin(), static_cast<std::ptrdiff_t>(t.size()) - 1))];
   };
   return at(t0) - at(t1);
+}
+
+// Mean flow rate out of the silo over [t0, t1] from grain counts n(t) sampled at times t, with
+// its standard error from the scatter of the counts in `blocks` equal blocks (batch means: honest
+// whether the flow is Poisson-like, more regular, or bursty, as long as a block outlasts the
+// correlation time of the flow, a few ms here).
+struct RateWithError {
+  double rate = 0, std_error = 0;
+};
+inline RateWithError BlockRate(const std::vector<double>& t, const std::vector<double>& n,
+                               double t0, double t1, int blocks) {
+  auto at = [&](double time) {  // n at the first sample at or after `time`
+    const auto it = std::lower_bound(t.begin(), t.end(), time - 1e-9);
+    return n[static_cast<std::size_t>(
+        std::min<std::ptrdiff_t>(it - t.begin(), static_cast<std::ptrdiff_t>(t.size()) - 1))];
+  };
+  const double len = (t1 - t0) / blocks;
+  double sum = 0, sum2 = 0;
+  for (int b = 0; b < blocks; ++b) {
+    const double out = at(t0 + b * len) - at(t0 + (b + 1) * len);
+    sum += out;
+    sum2 += out * out;
+  }
+  const double mean = sum / blocks;
+  const double var = (sum2 - blocks * mean * mean) / (blocks - 1);
+  return {mean / len, std::sqrt(var / blocks) / len};
 }
 
 inline double MeanOf(const silotwin::Run& r, const std::string& column, double t0, double t1) {

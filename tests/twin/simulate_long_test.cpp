@@ -1,6 +1,8 @@
-// The silo twin against published laws, in runs too long for the sanitizer suite (label `long`):
-// Beverloo's law over three orifices and the forced discharge's rising pressure and flow. Quicker
-// checks of the same machinery run unlabelled in simulate_test.cpp.
+// The silo twin against published laws and LIGGGHTS, in runs too long for the sanitizer suite
+// (label `long`; Release CI runs them): the unforced flow's steady rate and falling pressure,
+// Beverloo's law over five orifices, the forced discharge's rising pressure and flow, and the
+// LIGGGHTS anchor scene's flow rate. Quicker checks of the same machinery run unlabelled in
+// simulate_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,21 +10,13 @@
 #include <fstream>
 #include <numeric>
 
+#include "silotwin/calibration/fitted_laws.hpp"
 #include "silotwin/core/toml_reader.hpp"
 #include "simulate_fixture.hpp"
 
 namespace silotwin::twin {
 namespace {
 
-// Beverloo: Q for three orifices fits C (rho_b/m) sqrt(g) (D - k d)^(5/2) with C and k in the
-// published ranges (C 0.5-0.7, k 1.4-3). Q^(2/5) is linear in D: the slope gives C, the root k d.
-//
-// DISABLED: run once on this machine (2026-12-13, 9 min wall on a loaded 2-core box), it gave
-// Q = 1376, 2636, 4064 /s for D = 5, 6, 7 mm in the 16 mm tube -> C = 0.47, k = 1.28: both just
-// below the published ranges. Likely causes, not yet separated: the 16 mm tube is only 2.3-3.2 D
-// wide (wall effects), and C uses the experiment's bulk density (phi = 0.59) instead of the
-// packing's own (looser near the walls). Re-enable with a wider tube or the measured packing
-// fraction.
 // In the long suite: 10 s in Release but 90 s under the sanitizers, where the chaotic discharge
 // also differs in the last bits; Release CI runs it (scripts/test runs every test). Unforced: Q is
 // constant over the middle of the discharge and the bottom pressure falls.
@@ -48,44 +42,53 @@ TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
   EXPECT_LT(r.at("h_mm").values.back(), r.at("h_mm").values.front() - 2.0);
 }
 
-TEST_F(SimulateTest, DISABLED_BeverlooLawOverThreeOrifices) {
-  std::vector<double> D = {5.0, 6.0, 7.0}, q;
-  double n_density = 0;
-  for (double d : D) {
+// Beverloo: unforced Q through five orifices (D = 4-8 mm, d = 1 mm) fits
+// Q = C (rho_b/m) sqrt(g) (D - k d)^(5/2) with C and k in the published ranges (C 0.5-0.7,
+// k 1.4-3), by the calibration module's Ceres fit with its uncertainties.
+//
+// The set-up is what Beverloo's law needs and what the first attempt (16 mm tube, D = 5-7 mm,
+// C = 0.47, k = 1.28) lacked: a tube 3-6 orifices wide (Ds = 24 mm) filled above its diameter
+// (26 mm), rho_b the settled column's own (the run's packing_number_density_per_m3, phi ~ 0.58,
+// rather than the experiment file's nominal 0.59), Q in 5 ms windows (each sample its own count,
+// so that the batch-means error of the fit's observations is honest) over 0.05-0.3 s, after the
+// start-up. The stiffness is softened 100x (Q does not depend on it; the step grows 10x).
+TEST_F(SimulateTest, BeverlooLawOverFiveOrifices) {
+  std::vector<calib::BeverlooObservation> observations;
+  for (double d : {6.0, 4.0, 8.0, 5.0, 7.0}) {
     SceneOptions o;
+    o.silo_mm = 24;
     o.orifice_mm = d;
-    o.fill_mm = 14;
+    o.fill_mm = 26;
     o.duration_s = 0.3;
+    o.interval_s = 0.005;
+    o.Q_window_s = 0.005;
     const Scene scene = MakeScene(o, fmt::format("bev{}", d));
-    n_density = scene.experiment.number_density_per_m3();
     const SimulateSummary s = Run(scene, fmt::format("bev{}.h5", d));
     ASSERT_TRUE(s.finished);
+    EXPECT_EQ(s.packing_reused, d != 6.0);  // the orifice is not part of the packing's key
     const silotwin::Run r = Series(fmt::format("bev{}.h5", d));
-    q.push_back(GrainsOut(r, 0.05, 0.3) / 0.25);
-    EXPECT_EQ(s.packing_reused, d != D.front());  // the orifice is not part of the key
+    calib::WindowOptions window;
+    window.t_begin_s = 0.05;
+    window.t_end_s = 0.3;
+    calib::BeverlooObservation ob = calib::ObserveBeverloo(r, window);
+    ob.number_density_per_m3 = r.numbers.at("packing_number_density_per_m3");
+    std::printf("D = %.0f mm: Q = %.0f +- %.0f /s, packing fraction %.4f\n", d, ob.Q_per_s,
+                ob.Q_err_per_s, r.numbers.at("packing_fraction"));
+    observations.push_back(ob);
   }
-  // Least squares of y = Q^(2/5) against D (m).
-  std::vector<double> y;
-  for (double v : q) y.push_back(std::pow(v, 0.4));
-  const double mx = std::accumulate(D.begin(), D.end(), 0.0) / 3 * 1e-3;
-  const double my = std::accumulate(y.begin(), y.end(), 0.0) / 3;
-  double sxy = 0, sxx = 0;
-  for (int i = 0; i < 3; ++i) {
-    sxy += (D[i] * 1e-3 - mx) * (y[i] - my);
-    sxx += (D[i] * 1e-3 - mx) * (D[i] * 1e-3 - mx);
-  }
-  const double slope = sxy / sxx;
-  const double root_m = mx - my / slope;  // D where Q vanishes: k d
-  const double k = root_m / 1e-3;
-  const double C = std::pow(slope, 2.5) / (n_density * std::sqrt(9.81));
-  RecordProperty("beverloo_C", std::to_string(C));
-  RecordProperty("beverloo_k", std::to_string(k));
-  std::printf("Beverloo fit: Q = %.0f %.0f %.0f /s -> C = %.3f, k = %.2f\n", q[0], q[1], q[2], C,
-              k);
-  EXPECT_GT(C, 0.5);
-  EXPECT_LT(C, 0.75);
-  EXPECT_GT(k, 1.2);
-  EXPECT_LT(k, 3.0);
+  const calib::BeverlooFit fit = calib::FitBeverloo(observations);
+  std::printf("Beverloo fit: C = %.3f +- %.3f, k = %.2f +- %.2f (corr %.2f), chi2 = %.1f / %d\n",
+              fit.C.value, fit.C.std_error, fit.k.value, fit.k.std_error, fit.correlation, fit.chi2,
+              fit.dof);
+  RecordProperty("beverloo_C", std::to_string(fit.C.value));
+  RecordProperty("beverloo_k", std::to_string(fit.k.value));
+  // In the published ranges within two standard errors.
+  EXPECT_GT(fit.C.value + 2 * fit.C.std_error, 0.5);
+  EXPECT_LT(fit.C.value - 2 * fit.C.std_error, 0.7);
+  EXPECT_GT(fit.k.value + 2 * fit.k.std_error, 1.4);
+  EXPECT_LT(fit.k.value - 2 * fit.k.std_error, 3.0);
+  // And the law describes the five rates: chi^2 below its 99.9 % point for 3 degrees of freedom.
+  EXPECT_LT(fit.chi2, 16.3);
 }
 
 // Forced: with the piston and an overweight the bottom pressure rises during the discharge, and Q
@@ -119,29 +122,22 @@ TEST_F(SimulateTest, DISABLED_ForcedDischargeRaisesPressureAndFlow) {
 }
 
 // The LIGGGHTS anchor scene (data_samples/scenes/liggghts_reference.toml: LIGGGHTS' own settled
-// packing, same contact law and step) discharges at LIGGGHTS' rate. The golden file is LIGGGHTS'
-// n_in_silo(t) (bench/twin/liggghts_reference.sh); both rates are least-squares slopes of the
-// grains left over 0.02-0.12 s, and must agree within 3 sigma of the combined counting noise
-// (sigma^2 = n_silotwin + n_liggghts for Poisson-like counts, over the window's length).
-//
-// DISABLED: written but not yet run to completion (0.12 s of the 15,000-grain scene is ~9e8
-// particle-steps; the one attempt reached 0.03 s before the deadline). The golden file is real.
-TEST_F(SimulateTest, DISABLED_LiggghtsAnchorSceneGivesTheSameFlowRate) {
+// packing of 15,000 grains, the same contact law, walls and step, unsoftened) discharges at
+// LIGGGHTS' rate. The golden file is LIGGGHTS' n_in_silo(t) (bench/twin/liggghts_reference.sh;
+// it records no pressure or height to compare). Both rates are the grains out over 0.02-0.15 s
+// (the flow starts at 6 ms and is steady from ~20 ms in both), each with its standard error from
+// the scatter of its counts in 13 blocks of 10 ms; they must agree within 3 combined sigma.
+// 0.15 s of this scene is ~1.1e9 particle-steps (~2 CPU-minutes).
+TEST_F(SimulateTest, LiggghtsAnchorSceneGivesTheSameFlowRate) {
   const std::filesystem::path scenes = SILOTWIN_SOURCE_DIR "/data_samples/scenes";
   std::string text = ReadTextFile(scenes / "liggghts_reference.toml");
-  text.replace(text.find("duration_s = 0.3"), 16, "duration_s = 0.12");
+  const std::string full = "duration_s = 0.3";
+  ASSERT_NE(text.find(full), std::string::npos);
+  text.replace(text.find(full), full.size(), "duration_s = 0.15");
   const Scene scene = ParseScene(text, (scenes / "liggghts_reference.toml").string(), scenes);
   ASSERT_TRUE(Run(scene, "ref.h5").finished);
   const silotwin::Run r = Series("ref.h5");
 
-  // Least-squares slope of n(t) over [t0, t1].
-  auto rate = [](const std::vector<double>& t, const std::vector<double>& n, double t0, double t1) {
-    double st = 0, sn = 0, stt = 0, stn = 0, k = 0;
-    for (std::size_t i = 0; i < t.size(); ++i)
-      if (t[i] >= t0 && t[i] <= t1)
-        st += t[i], sn += n[i], stt += t[i] * t[i], stn += t[i] * n[i], ++k;
-    return -(k * stn - st * sn) / (k * stt - st * st);
-  };
   std::vector<double> lt, ln;
   std::ifstream golden(SILOTWIN_SOURCE_DIR "/tests/twin/golden/liggghts_dis_D6.csv");
   std::string line;
@@ -150,14 +146,22 @@ TEST_F(SimulateTest, DISABLED_LiggghtsAnchorSceneGivesTheSameFlowRate) {
     double t = 0, n = 0;
     if (std::sscanf(line.c_str(), "%lf,%lf", &t, &n) == 2) lt.push_back(t), ln.push_back(n);
   }
-  ASSERT_GT(lt.size(), 100u);
-  const double t0 = 0.02, t1 = 0.12;
-  const double q_liggghts = rate(lt, ln, t0, t1);
-  const double q_silotwin = rate(r.at("t_s").values, r.at("N_in_silo").values, t0, t1);
-  const double sigma = std::sqrt((q_liggghts + q_silotwin) * (t1 - t0)) / (t1 - t0);
-  std::printf("anchor scene Q over %.2f-%.2f s: silotwin %.0f /s, LIGGGHTS %.0f /s (sigma %.0f)\n",
-              t0, t1, q_silotwin, q_liggghts, sigma);
-  EXPECT_LT(std::abs(q_silotwin - q_liggghts), 3 * sigma);
+  ASSERT_GT(lt.size(), 300u);
+  const double t0 = 0.02, t1 = 0.15;
+  const int blocks = 13;
+  const RateWithError liggghts = BlockRate(lt, ln, t0, t1, blocks);
+  const RateWithError twin =
+      BlockRate(r.at("t_s").values, r.at("N_in_silo").values, t0, t1, blocks);
+  const double sigma = std::hypot(liggghts.std_error, twin.std_error);
+  std::printf(
+      "anchor scene Q over %.2f-%.2f s: silotwin %.0f +- %.0f /s, LIGGGHTS %.0f +- %.0f /s "
+      "(difference %.1f sigma)\n",
+      t0, t1, twin.rate, twin.std_error, liggghts.rate, liggghts.std_error,
+      (twin.rate - liggghts.rate) / sigma);
+  RecordProperty("Q_silotwin", std::to_string(twin.rate));
+  RecordProperty("Q_liggghts", std::to_string(liggghts.rate));
+  EXPECT_GT(liggghts.rate, 2000);  // the golden itself: 2,353 /s over 0.05-0.3 s
+  EXPECT_LT(std::abs(twin.rate - liggghts.rate), 3 * sigma);
 }
 
 }  // namespace
