@@ -42,19 +42,21 @@ TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
   EXPECT_LT(r.at("h_mm").values.back(), r.at("h_mm").values.front() - 2.0);
 }
 
-// Beverloo: unforced Q through five orifices (D = 4-8 mm, d = 1 mm) fits
+// Beverloo: unforced Q through five orifices (D = 5-9 mm, d = 1 mm) fits
 // Q = C (rho_b/m) sqrt(g) (D - k d)^(5/2) with C and k in the published ranges (C 0.5-0.7,
 // k 1.4-3), by the calibration module's Ceres fit with its uncertainties.
 //
 // The set-up is what Beverloo's law needs and what the first attempt (16 mm tube, D = 5-7 mm,
-// C = 0.47, k = 1.28) lacked: a tube 3-6 orifices wide (Ds = 24 mm) filled above its diameter
+// C = 0.47, k = 1.28) lacked: a tube 2.7-4.8 orifices wide (Ds = 24 mm) filled above its diameter
 // (26 mm), rho_b the settled column's own (the run's packing_number_density_per_m3, phi ~ 0.58,
 // rather than the experiment file's nominal 0.59), Q in 5 ms windows (each sample its own count,
 // so that the batch-means error of the fit's observations is honest) over 0.05-0.3 s, after the
 // start-up. The stiffness is softened 100x (Q does not depend on it; the step grows 10x).
+// D = 4 mm is left out: it clogs (20 grains in 0.3 s; arches form at D/d = 4 for monodisperse
+// frictional spheres), and Beverloo's law is for continuous flow.
 TEST_F(SimulateTest, BeverlooLawOverFiveOrifices) {
   std::vector<calib::BeverlooObservation> observations;
-  for (double d : {6.0, 4.0, 8.0, 5.0, 7.0}) {
+  for (double d : {6.0, 5.0, 8.0, 7.0, 9.0}) {
     SceneOptions o;
     o.silo_mm = 24;
     o.orifice_mm = d;

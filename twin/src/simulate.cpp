@@ -533,7 +533,7 @@ bool Simulation::settle_piston() {
 void Simulation::open_orifice() {
   t_.engine.set_wall_enabled(t_.plug, false);
   t_.engine.set_wall_enabled(t_.base, true);
-  t_.engine.enable_tallies(true);
+  t_.engine.enable_tallies(true, dem::TallyMode::kExact);
   b_.column_h_m = s_.piston.present
                       ? t_.engine.body(t_.piston).z_m
                       : FreeSurface_m(t_.engine, tube_radius_, 2 * s_.parcel_diameter_m());
@@ -544,7 +544,7 @@ void Simulation::open_orifice() {
   t_.engine.set_stress_region(region);
   step();
   b_.t_open_s = t_.engine.time_s();
-  b_.ke0 = t_.engine.kinetic_energy_J();
+  b_.ke0 = t_.engine.verlet_kinetic_energy_J();
   b_.el0 = ElasticEnergy(t_.engine.tallies());
   t_.engine.reset_tallies();
   b_.parcels_at_open = t_.engine.size();
@@ -574,22 +574,35 @@ void Simulation::scan_crossings() {
   }
 }
 
-// Grains a diameter below the base have left the silo: removed, their kinetic energy booked.
+// Grains a diameter below the base that touch nothing have left the silo: removed, their kinetic
+// energy booked as carried out. Waiting until a falling grain is free keeps the energy balance
+// exact: a removed contact would take its elastic energy and its last step's work with it. A
+// grain still touching another ten diameters below the base goes anyway (never seen; the
+// leak would be that contact's energy).
 void Simulation::remove_fallen() {
-  const double depth = -s_.parcel_diameter_m();
+  const double depth = -s_.parcel_diameter_m(), last_depth = 10 * depth;
   bool any = false;
   for (const Vec3& p : t_.engine.positions()) any = any || p.z < depth;
   if (!any) return;
   const auto w = t_.engine.angular_velocities();
+  const auto f = t_.engine.forces();
+  const auto contacts = t_.engine.contact_counts();
+  const Vec3 g = t_.engine.settings().gravity;
+  const double c = t_.engine.dt_s() * t_.engine.dt_s() / 8;
   double ke = 0;
   std::vector<dem::GrainId> gone;
-  t_.engine.remove_grains_if([&](const dem::GrainView& g) {
-    if (g.position.z >= depth) return false;
-    const double m = t_.engine.mass(g.index);
-    // Rotational energy of a solid sphere: 1/2 (2/5 m r^2) w^2.
-    ke += 0.5 * m * dem::Norm2(g.velocity) +
-          0.2 * m * g.radius_m * g.radius_m * dem::Norm2(w[g.index]);
-    gone.push_back(g.id);
+  t_.engine.remove_grains_if([&](const dem::GrainView& v) {
+    if (v.position.z >= depth) return false;
+    const bool touching = v.index < contacts.size() && contacts[v.index] > 0;
+    if (touching && v.position.z >= last_depth) return false;
+    const double m = t_.engine.mass(v.index);
+    // Rotational energy of a solid sphere: 1/2 (2/5 m r^2) w^2. The balance counts the kinetic
+    // energy velocity Verlet conserves (verlet_kinetic_energy_J): less dt^2/8 |F|^2/m, F the
+    // grain's total force (its weight, once free).
+    ke += 0.5 * m * dem::Norm2(v.velocity) +
+          0.2 * m * v.radius_m * v.radius_m * dem::Norm2(w[v.index]) -
+          c * dem::Norm2(f[v.index] + g * m) / m;
+    gone.push_back(v.id);
     return true;
   });
   b_.removed_ke += ke;
@@ -747,7 +760,7 @@ EnergyBalance Simulation::balance() const {
   const dem::Tallies& t = t_.engine.tallies();
   e.work_in_J = WorkIn(t);
   e.dissipated_J = t.total_dissipated_J();
-  e.delta_kinetic_J = t_.engine.kinetic_energy_J() - b_.ke0;
+  e.delta_kinetic_J = t_.engine.verlet_kinetic_energy_J() - b_.ke0;
   e.delta_elastic_J = ElasticEnergy(t) - b_.el0;
   e.removed_kinetic_J = b_.removed_ke;
   return e;
@@ -822,7 +835,7 @@ void Simulation::load_resume() {
   // The piston's drag load and the stress region are set-up, not state: set them again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
     if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
-    t_.engine.enable_tallies(true);
+    t_.engine.enable_tallies(true, dem::TallyMode::kExact);
     dem::StressRegion region;
     region.radius = tube_radius_;
     region.z_min = 0;

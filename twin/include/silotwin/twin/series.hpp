@@ -28,11 +28,14 @@ struct Sample {
 
 // Energy balance of a discharge, cumulative from the opening of the orifice.
 struct EnergyBalance {
-  double work_in_J = 0;        // gravity (grains and piston) + external load
-  double dissipated_J = 0;     // normal and tangential damping, Coulomb sliding, rolling
-  double delta_kinetic_J = 0;  // of what is in the system now, against the start
+  double work_in_J = 0;     // gravity (grains and piston) + external load
+  double dissipated_J = 0;  // normal and tangential damping, Coulomb sliding, rolling
+  // of what is in the system now, against the start: velocity Verlet's kinetic energy
+  // (dem::Engine::verlet_kinetic_energy_J, KE - dt^2/8 sum |F|^2/m), the one the exact tally
+  // closes with
+  double delta_kinetic_J = 0;
   double delta_elastic_J = 0;
-  double removed_kinetic_J = 0;  // carried out by the grains removed below the base
+  double removed_kinetic_J = 0;  // carried out by the grains removed below the base (free ones)
   // |in - (dissipated + dKE + dEel + removed)| / in
   double closure_error() const;
 };
