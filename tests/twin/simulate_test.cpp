@@ -24,8 +24,13 @@ namespace {
 // Over a discharge the work of gravity and of the piston's load equals the dissipation (the
 // engine's exact tally) + the change of kinetic (velocity Verlet's) and elastic energy + the
 // kinetic energy carried out by the removed grains, unforced and with a loaded piston, at the
-// scenes' default step. MEASURED_FIGURES
-constexpr double kClosureTolerance = 0.01;
+// scenes' default step (0.6 of the stable limit). What remains is the trapezoid rule's O(dt^2)
+// error on the Hertz potential (the engine's kExact tally). Measured here (Release): 0.027 %
+// unforced, 0.0088 % forced; on the same unforced scene with seeds 2 and 3: 0.0066 % and 0.074 %,
+// with friction 0: 0.025 %, at 0.3 / 1.0 of the limit: 0.025 % / 0.12 %. The issue asks for 1 %;
+// this asserts 0.3 %, four times the worst seen at this step, so that a leak of a tenth of the
+// issue's bound fails.
+constexpr double kClosureTolerance = 0.003;
 
 TEST_F(SimulateTest, EnergyBalanceClosesToAPercent) {
   // The closure error of a small discharge (16 mm tube, 8 mm of grains, 6 mm orifice).
