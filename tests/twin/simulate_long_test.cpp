@@ -54,6 +54,12 @@ TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
 // start-up. The stiffness is softened 100x (Q does not depend on it; the step grows 10x).
 // D = 4 mm is left out: it clogs (20 grains in 0.3 s; arches form at D/d = 4 for monodisperse
 // frictional spheres), and Beverloo's law is for continuous flow.
+// Measured (2026-12-13, these scenes run by `silotwin simulate` on the engine before its exact
+// tally; ~55 CPU-s per orifice): Q = 1372 +- 36, 2540 +- 64, 4160 +- 66, 6244 +- 77, 9148 +- 82 /s
+// for D = 5-9 mm, phi = 0.5847; C = 0.531 +- 0.014, k = 1.49 +- 0.06 (corr 0.97), chi^2 = 3.0 / 3.
+// The fit drifts with the orifices it sees (D = 5-7: C 0.51, k 1.42; 6-9: C 0.54, k 1.56): the
+// first attempt's three small orifices, fitted unweighted, were the main cause of its low C and k;
+// the same three here gave Q within 4 % of the 16 mm tube's.
 TEST_F(SimulateTest, BeverlooLawOverFiveOrifices) {
   std::vector<calib::BeverlooObservation> observations;
   for (double d : {6.0, 5.0, 8.0, 7.0, 9.0}) {
