@@ -80,6 +80,9 @@ TEST_F(SimulateTest, BeverlooLawOverFiveOrifices) {
     window.t_end_s = 0.3;
     calib::BeverlooObservation ob = calib::ObserveBeverloo(r, window);
     ob.number_density_per_m3 = r.numbers.at("packing_number_density_per_m3");
+    // A random packing of frictional spheres: between random loose (~0.55) and random close (0.64).
+    EXPECT_GT(r.numbers.at("packing_fraction"), 0.55);
+    EXPECT_LT(r.numbers.at("packing_fraction"), 0.64);
     std::printf("D = %.0f mm: Q = %.0f +- %.0f /s, packing fraction %.4f\n", d, ob.Q_per_s,
                 ob.Q_err_per_s, r.numbers.at("packing_fraction"));
     observations.push_back(ob);

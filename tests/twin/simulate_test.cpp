@@ -50,6 +50,11 @@ TEST_F(SimulateTest, EnergyBalanceClosesToAPercent) {
   o.fill_mm = 8;
   o.duration_s = 0.1;
   EXPECT_LT(closure(o, "unforced"), kClosureTolerance);
+  // The column's own packing fraction (measured 0.574): a random packing of frictional spheres,
+  // between random loose (~0.55, less by the looser layer on the wall of this narrow tube) and
+  // random close (0.64).
+  EXPECT_GT(Series("unforced.h5").numbers.at("packing_fraction"), 0.53);
+  EXPECT_LT(Series("unforced.h5").numbers.at("packing_fraction"), 0.64);
   o.piston = true;
   o.overweight_g = 20;
   o.softening = 30;  // the loaded column's overlaps stay small (as in the forced long test)
