@@ -138,7 +138,9 @@ TEST_F(SimulateTest, DISABLED_ForcedDischargeRaisesPressureAndFlow) {
 // it records no pressure or height to compare). Both rates are the grains out over 0.02-0.15 s
 // (the flow starts at 6 ms and is steady from ~20 ms in both), each with its standard error from
 // the scatter of its counts in 13 blocks of 10 ms; they must agree within 3 combined sigma.
-// 0.15 s of this scene is ~1.1e9 particle-steps (~2 CPU-minutes).
+// 0.15 s of this scene is 1.2e9 particle-steps. Measured (2026-12-13, this scene with 1 thread by
+// `silotwin simulate`, 302 CPU-s on the loaded machine): silotwin 2254 +- 82 /s, LIGGGHTS
+// 2285 +- 86 /s, 0.26 sigma apart; energy closure 0.003 %.
 TEST_F(SimulateTest, LiggghtsAnchorSceneGivesTheSameFlowRate) {
   const std::filesystem::path scenes = SILOTWIN_SOURCE_DIR "/data_samples/scenes";
   std::string text = ReadTextFile(scenes / "liggghts_reference.toml");
