@@ -59,7 +59,10 @@ TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
 // for D = 5-9 mm, phi = 0.5847; C = 0.531 +- 0.014, k = 1.49 +- 0.06 (corr 0.97), chi^2 = 3.0 / 3.
 // The fit drifts with the orifices it sees (D = 5-7: C 0.51, k 1.42; 6-9: C 0.54, k 1.56): the
 // first attempt's three small orifices, fitted unweighted, were the main cause of its low C and k;
-// the same three here gave Q within 4 % of the 16 mm tube's.
+// the same three here gave Q within 4 % of the 16 mm tube's. This test on the engine with the
+// exact tally (another realisation of the same chaotic flow; 511 s wall at load ~5-10): Q = 1340,
+// 2460, 4136, 6384, 9404 /s -> C = 0.576 +- 0.018, k = 1.67 +- 0.07, chi^2 = 3.8 / 3. The two
+// realisations differ by ~2 sigma in C: the batch-means errors may be somewhat optimistic.
 TEST_F(SimulateTest, BeverlooLawOverFiveOrifices) {
   std::vector<calib::BeverlooObservation> observations;
   for (double d : {6.0, 5.0, 8.0, 7.0, 9.0}) {
