@@ -242,6 +242,29 @@ double FreeSurface_m(const dem::Engine& e, double tube_radius, double cell) {
   return cells ? sum / cells : 0.0;
 }
 
+// The settled column's own packing (Beverloo's rho_b, the experiment file's "mass of the packed
+// column over its volume"): the grains whose centre lies in the slab 2 d < z < h - 2 d over the
+// slab's volume A_s (h - 4 d), so that the ordered layer on the base and the rough surface do not
+// bias it; the whole column below h when it is shorter than 6 d.
+struct ColumnPacking {
+  double parcels_per_m3 = 0;
+  double solid_fraction = 0;
+};
+ColumnPacking MeasureColumnPacking(const dem::Engine& e, double tube_radius, double h, double d) {
+  const bool slab = h > 6 * d;
+  const double z0 = slab ? 2 * d : 0.0, z1 = slab ? h - 2 * d : h;
+  const auto x = e.positions();
+  const auto r = e.radii();
+  double count = 0, solid = 0;
+  for (std::size_t i = 0; i < e.size(); ++i)
+    if (x[i].z > z0 && x[i].z < z1) {
+      count += 1;
+      solid += 4.0 / 3.0 * kPi * r[i] * r[i] * r[i];
+    }
+  const double volume = kPi * tube_radius * tube_radius * (z1 - z0);
+  return volume > 0 ? ColumnPacking{count / volume, solid / volume} : ColumnPacking{};
+}
+
 double ElasticEnergy(const dem::Tallies& t) { return t.elastic_normal_J + t.elastic_tangential_J; }
 double WorkIn(const dem::Tallies& t) { return t.work_gravity_J + t.work_load_J; }
 
@@ -264,6 +287,7 @@ struct Bookkeeping {
   double fill_time_s = 0;
   bool packing_reused = false;
   std::size_t parcels_at_open = 0;
+  ColumnPacking packing;              // of the column at the opening
   std::vector<dem::GrainId> counted;  // crossed, not yet removed
 };
 
@@ -290,6 +314,8 @@ void WriteBookkeeping(const h5::Group& g, const Bookkeeping& b) {
   set("fill_time_s", b.fill_time_s);
   set("packing_reused", b.packing_reused ? 1.0 : 0.0);
   set("parcels_at_open", static_cast<double>(b.parcels_at_open));
+  set("packing_parcels_per_m3", b.packing.parcels_per_m3);
+  set("packing_solid_fraction", b.packing.solid_fraction);
   g.write("counted", std::vector<std::int64_t>(b.counted.begin(), b.counted.end()));
 }
 
@@ -321,6 +347,8 @@ Bookkeeping ReadBookkeeping(const h5::Group& g) {
   b.fill_time_s = get("fill_time_s");
   b.packing_reused = get("packing_reused") != 0;
   b.parcels_at_open = static_cast<std::size_t>(get("parcels_at_open"));
+  b.packing.parcels_per_m3 = get("packing_parcels_per_m3");
+  b.packing.solid_fraction = get("packing_solid_fraction");
   for (std::int64_t id : g.read_int64("counted"))
     b.counted.push_back(static_cast<dem::GrainId>(id));
   return b;
@@ -517,7 +545,7 @@ bool Simulation::settle_piston() {
 void Simulation::open_orifice() {
   t_.engine.set_wall_enabled(t_.plug, false);
   t_.engine.set_wall_enabled(t_.base, true);
-  t_.engine.enable_tallies(true);
+  t_.engine.enable_tallies(true, dem::TallyMode::kExact);
   b_.column_h_m = s_.piston.present
                       ? t_.engine.body(t_.piston).z_m
                       : FreeSurface_m(t_.engine, tube_radius_, 2 * s_.parcel_diameter_m());
@@ -528,16 +556,17 @@ void Simulation::open_orifice() {
   t_.engine.set_stress_region(region);
   step();
   b_.t_open_s = t_.engine.time_s();
-  b_.ke0 = t_.engine.kinetic_energy_J();
+  b_.ke0 = t_.engine.verlet_kinetic_energy_J();
   b_.el0 = ElasticEnergy(t_.engine.tallies());
   t_.engine.reset_tallies();
   b_.parcels_at_open = t_.engine.size();
+  b_.packing = MeasureColumnPacking(t_.engine, tube_radius_, b_.column_h_m, s_.parcel_diameter_m());
   b_.next_sample_s = 0;
   b_.last_sample_t = 0;
   b_.next_snapshot_s = t_.engine.time_s();
   b_.last_crossing_s = 0;
-  spdlog::info("orifice opened: {} parcels, column {:.2f} mm", b_.parcels_at_open,
-               1e3 * b_.column_h_m);
+  spdlog::info("orifice opened: {} parcels, column {:.2f} mm, packing fraction {:.3f}",
+               b_.parcels_at_open, 1e3 * b_.column_h_m, b_.packing.solid_fraction);
 }
 
 void Simulation::scan_crossings() {
@@ -557,22 +586,35 @@ void Simulation::scan_crossings() {
   }
 }
 
-// Grains a diameter below the base have left the silo: removed, their kinetic energy booked.
+// Grains a diameter below the base that touch nothing have left the silo: removed, their kinetic
+// energy booked as carried out. Waiting until a falling grain is free keeps the energy balance
+// exact: a removed contact would take its elastic energy and its last step's work with it. A
+// grain still touching another ten diameters below the base goes anyway (never seen; the
+// leak would be that contact's energy).
 void Simulation::remove_fallen() {
-  const double depth = -s_.parcel_diameter_m();
+  const double depth = -s_.parcel_diameter_m(), last_depth = 10 * depth;
   bool any = false;
   for (const Vec3& p : t_.engine.positions()) any = any || p.z < depth;
   if (!any) return;
   const auto w = t_.engine.angular_velocities();
+  const auto f = t_.engine.forces();
+  const auto contacts = t_.engine.contact_counts();
+  const Vec3 g = t_.engine.settings().gravity;
+  const double c = t_.engine.dt_s() * t_.engine.dt_s() / 8;
   double ke = 0;
   std::vector<dem::GrainId> gone;
-  t_.engine.remove_grains_if([&](const dem::GrainView& g) {
-    if (g.position.z >= depth) return false;
-    const double m = t_.engine.mass(g.index);
-    // Rotational energy of a solid sphere: 1/2 (2/5 m r^2) w^2.
-    ke += 0.5 * m * dem::Norm2(g.velocity) +
-          0.2 * m * g.radius_m * g.radius_m * dem::Norm2(w[g.index]);
-    gone.push_back(g.id);
+  t_.engine.remove_grains_if([&](const dem::GrainView& v) {
+    if (v.position.z >= depth) return false;
+    const bool touching = v.index < contacts.size() && contacts[v.index] > 0;
+    if (touching && v.position.z >= last_depth) return false;
+    const double m = t_.engine.mass(v.index);
+    // Rotational energy of a solid sphere: 1/2 (2/5 m r^2) w^2. The balance counts the kinetic
+    // energy velocity Verlet conserves (verlet_kinetic_energy_J): less dt^2/8 |F|^2/m, F the
+    // grain's total force (its weight, once free).
+    ke += 0.5 * m * dem::Norm2(v.velocity) +
+          0.2 * m * v.radius_m * v.radius_m * dem::Norm2(w[v.index]) -
+          c * dem::Norm2(f[v.index] + g * m) / m;
+    gone.push_back(v.id);
     return true;
   });
   b_.removed_ke += ke;
@@ -746,7 +788,7 @@ EnergyBalance Simulation::balance() const {
   const dem::Tallies& t = t_.engine.tallies();
   e.work_in_J = WorkIn(t);
   e.dissipated_J = t.total_dissipated_J();
-  e.delta_kinetic_J = t_.engine.kinetic_energy_J() - b_.ke0;
+  e.delta_kinetic_J = t_.engine.verlet_kinetic_energy_J() - b_.ke0;
   e.delta_elastic_J = ElasticEnergy(t) - b_.el0;
   e.removed_kinetic_J = b_.removed_ke;
   return e;
@@ -761,6 +803,9 @@ void Simulation::write_outputs(const std::string& status) const {
   run.numbers["fill_time_s"] = b_.fill_time_s;
   run.numbers["settle_ke_per_parcel_J"] = b_.settle_ke;
   run.numbers["threads"] = s_.run.threads;
+  // The settled column's own bulk density (MeasureColumnPacking), beside the experiment file's.
+  run.numbers["packing_number_density_per_m3"] = b_.packing.parcels_per_m3 * s_.grains_per_parcel();
+  run.numbers["packing_fraction"] = b_.packing.solid_fraction;
   WriteRuns(o_.output, {run});
   if (o_.csv) WriteCsv(*o_.csv, run);
 }
@@ -818,7 +863,7 @@ void Simulation::load_resume() {
   // The piston's drag load and the stress region are set-up, not state: set them again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
     if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
-    t_.engine.enable_tallies(true);
+    t_.engine.enable_tallies(true, dem::TallyMode::kExact);
     dem::StressRegion region;
     region.radius = tube_radius_;
     region.z_min = 0;
