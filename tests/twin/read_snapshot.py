@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Opens a silotwin snapshot with VTK's own readers and prints what they see, one `key value` a line.
 usage: read_snapshot.py SNAPSHOT.h5 [RUN.xdmf]
-vtkHDFReader (python3-vtk9) reads the VTKHDF grid; the XDMF is read with ParaView's Xdmf3 reader
+vtkHDFReader (VTK, here python3-paraview's) reads the VTKHDF grid; the XDMF is read with ParaView's Xdmf3 reader
 when python3-paraview is installed (else `xdmf unavailable`)."""
 import sys
 from vtkmodules.vtkIOHDF import vtkHDFReader
