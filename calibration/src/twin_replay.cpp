@@ -71,6 +71,7 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
     std::error_code ec;
     std::filesystem::remove(options.output, ec);
     std::filesystem::remove(twin::ResumeFileFor(options.output), ec);
+    std::filesystem::remove(twin::WatchdogFileFor(options.output), ec);
     throw;
   }
   if (!summary.finished)

@@ -26,6 +26,7 @@ struct Rises {
   double q_noise = 0;   // its counting noise (sigma of the mean)
   double p_mid_Pa = 0;  // P_mid - P_early, mean of the seeds
   double p_late = 0;    // P_late / P_early - 1, mean of the seeds
+  double p_late_Pa = 0;  // P_late - P_early, mean of the seeds
 };
 
 class ForcedDischarge : public SimulateTest {
@@ -57,6 +58,7 @@ class ForcedDischarge : public SimulateTest {
       q_var += 1 / late.grains + 1 / early.grains;  // relative variance of the ratio
       r.p_mid_Pa += 0.5 * (mid.P_bottom_Pa - early.P_bottom_Pa);
       r.p_late += 0.5 * (late.P_bottom_Pa / early.P_bottom_Pa - 1);
+      r.p_late_Pa += 0.5 * (late.P_bottom_Pa - early.P_bottom_Pa);
     }
     r.q_noise = 0.5 * std::sqrt(q_var);
     return r;
@@ -65,14 +67,16 @@ class ForcedDischarge : public SimulateTest {
 
 // Measured (2026-12-13): overweight 3.5 g (the reference's 130 g, scaled): Q +9.0 / +8.9 %, P
 // +36 / +43 %; 10.5 g: Q +23 / +18 %, P +77 / +69 % (seeds 1 / 2, late against early band). The
-// middle band's pressure rise: +128 / +103 Pa against +186 / +163 Pa.
+// middle band's pressure rise: +128 / +103 Pa against +186 / +163 Pa. On the merged engine (exact
+// tally, grains removed once free): Q +6.2 % and +17.4 % (noise 4.4 %), P +179 / +210 Pa against
+// +408 / +392 Pa, middle band +124 against +200 Pa.
 TEST_F(ForcedDischarge, FlowAndBottomPressureRiseMoreAndEarlierUnderAHeavierOverweight) {
   const Rises light = RunSeeds(3.5), heavy = RunSeeds(10.5);
   std::printf(
-      "rises: light Q %+.3f (noise %.3f), P %+.3f, P_mid %+.0f Pa; heavy Q %+.3f (noise "
-      "%.3f), P %+.3f, P_mid %+.0f Pa\n",
-      light.q_late, light.q_noise, light.p_late, light.p_mid_Pa, heavy.q_late, heavy.q_noise,
-      heavy.p_late, heavy.p_mid_Pa);
+      "rises: light Q %+.3f (noise %.3f), P %+.3f (%+.0f Pa), P_mid %+.0f Pa; heavy Q %+.3f "
+      "(noise %.3f), P %+.3f (%+.0f Pa), P_mid %+.0f Pa\n",
+      light.q_late, light.q_noise, light.p_late, light.p_late_Pa, light.p_mid_Pa, heavy.q_late,
+      heavy.q_noise, heavy.p_late, heavy.p_late_Pa, heavy.p_mid_Pa);
   // Q rises during the discharge: the heavier overweight's rise by more than 3 sigma of its
   // counting noise, the lighter's (about 2 sigma) at least to above zero.
   EXPECT_GT(heavy.q_late, 3 * heavy.q_noise);
@@ -85,9 +89,14 @@ TEST_F(ForcedDischarge, FlowAndBottomPressureRiseMoreAndEarlierUnderAHeavierOver
   // 0.11 against a counting noise of the difference of sqrt(2) x 4.5 % = 0.064, so only its sign
   // is asserted (1.7 sigma: a change of the engine that reshuffles the chaotic trajectories fails
   // it with a chance of about 4 %; the printed figures then tell whether the physics changed).
-  // For P the rises differ by 0.35 where the seeds differ by 0.07 at most.
+  // For P the rise in pascals: measured +162 / +195 Pa (light) against +434 / +400 Pa (heavy) in
+  // two builds of the engine; the seeds' rises differ by 31 Pa at most, a noise of the difference
+  // of the two-seed means of about 25 Pa: asserted 100 Pa apart. (The relative rise is no measure
+  // of "larger": the heavier load also starts from a higher pressure; it came out +51 % against
+  // +63 % in one build, +40 % against +73 % in the other.)
   EXPECT_GT(heavy.q_late, light.q_late);
-  EXPECT_GT(heavy.p_late, light.p_late + 0.15);
+  EXPECT_GT(heavy.p_late_Pa, light.p_late_Pa + 100.0)
+      << "light +" << light.p_late_Pa << " Pa, heavy +" << heavy.p_late_Pa << " Pa";
   // Earlier: in the middle band, before the late one, the heavier overweight's pressure has
   // already risen more (Janssen: the rise at height h, (P_load - rho_b g lambda) e^(-h/lambda),
   // grows with the load). Measured 59 Pa apart; the seeds' middle-band rises differ by 25 Pa, a

@@ -23,7 +23,7 @@ namespace {
 TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
   SceneOptions o;
   o.fill_mm = 16;
-  o.duration_s = 0.45;
+  o.duration_s = 0.85;
   const Scene scene = MakeScene(o, "unforced");
   ASSERT_TRUE(Run(scene, "unforced.h5").finished);
   const silotwin::Run r = Series("unforced.h5");
@@ -32,10 +32,13 @@ TEST_F(SimulateTest, UnforcedFlowIsSteadyAndBottomPressureFalls) {
   const double n1 = GrainsOut(r, 0.05, 0.25), n2 = GrainsOut(r, 0.25, 0.45);
   EXPECT_GT(n1, 200);
   EXPECT_LT(std::abs(n1 - n2), 3 * std::sqrt(n1 + n2)) << n1 << " vs " << n2;
-  // Bottom pressure: the mean over the last 0.1 s is below the mean over 0.05-0.15 s by more than
-  // 10 % (the column lost a third of its height; Janssen screening keeps the fall below linear).
+  // Bottom pressure: the mean over 0.75-0.85 s is below the mean over 0.05-0.15 s by more than
+  // 10 %. While the column is taller than about a Janssen length (lambda = Ds / (4 K mu_w) ~ Ds =
+  // 16 mm) the base hardly feels the height: measured flat at 160-165 Pa while h fell from 16.4 to
+  // 12.6 mm, so a short run cannot show the fall. By 0.8 s h is ~7 mm, where Janssen's
+  // 1 - exp(-h / lambda) has fallen by ~45 %.
   const double p_early = MeanOf(r, "P_bottom_Pa", 0.05, 0.15);
-  const double p_late = MeanOf(r, "P_bottom_Pa", 0.35, 0.45);
+  const double p_late = MeanOf(r, "P_bottom_Pa", 0.75, 0.85);
   EXPECT_GT(p_early, 0);
   EXPECT_LT(p_late, 0.9 * p_early) << p_early << " -> " << p_late;
   // Height falls with the grains: h and N both decrease.
