@@ -22,10 +22,10 @@ namespace {
 constexpr double kEarlyLo = 13, kEarlyHi = 17, kMidLo = 8, kMidHi = 13, kLateLo = 3.5, kLateHi = 8;
 
 struct Rises {
-  double q_late = 0;    // Q_late / Q_early - 1, mean of the seeds
-  double q_noise = 0;   // its counting noise (sigma of the mean)
-  double p_mid_Pa = 0;  // P_mid - P_early, mean of the seeds
-  double p_late = 0;    // P_late / P_early - 1, mean of the seeds
+  double q_late = 0;     // Q_late / Q_early - 1, mean of the seeds
+  double q_noise = 0;    // its counting noise (sigma of the mean)
+  double p_mid_Pa = 0;   // P_mid - P_early, mean of the seeds
+  double p_late = 0;     // P_late / P_early - 1, mean of the seeds
   double p_late_Pa = 0;  // P_late - P_early, mean of the seeds
 };
 
