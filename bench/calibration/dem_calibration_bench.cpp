@@ -5,7 +5,7 @@
 // (one "measured" noise realisation each): replays run and evaluations (means), the friction's rms
 // error |fit - truth| and mean reported standard error, the rms of the pulls (fit - truth) / error
 // (1 for honest errors), and how often the stiffness was reported not identifiable.
-//   build-X/bin/calibration_bench --benchmark_out=calibration_bench.json --benchmark_out_format=json
+//   build/bin/calibration_bench --benchmark_out=bench.json --benchmark_out_format=json
 #include <benchmark/benchmark.h>
 
 #include <cmath>
