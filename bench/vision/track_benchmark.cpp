@@ -35,6 +35,7 @@
 #include "silotwin/vision/render.hpp"
 #include "silotwin/vision/track.hpp"
 #include "silotwin/vision/video_source.hpp"
+#include "support/reference_apparatus.hpp"
 
 using namespace silotwin;
 using namespace silotwin::vision;
@@ -49,28 +50,10 @@ double Since(Clock::time_point t0) {
 double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
 Experiment BenchExperiment(double mm_per_px, double base_y_px) {
-  return ParseExperiment(fmt::format(R"(name = "bench"
-[silo]
-diameter_mm = 40.0
-orifice_mm = 15.0
-height_mm = 300.0
-fill_height_mm = 150.0
-[grains]
-diameter_mm = 1.0
-density_kg_m3 = 2500.0
-bulk_density_kg_m3 = 1470.0
-[piston]
-height_mm = 37.0
-diameter_mm = 39.5
-mass_g = 130.0
-overweight_g = 0.0
-[camera]
-fps = 25.0
-mm_per_px = {}
-base_y_px = {}
-)",
-                                     mm_per_px, base_y_px),
-                         "bench.toml");
+  return ParseExperiment(
+      testing::ReferenceApparatusToml(
+          "bench", 0.0, fmt::format("mm_per_px = {}\nbase_y_px = {}\n", mm_per_px, base_y_px)),
+      "bench.toml");
 }
 
 struct Errors {

@@ -13,6 +13,7 @@
 #include "silotwin/core/timeseries.hpp"
 #include "silotwin/vision/render.hpp"
 #include "silotwin/vision/track.hpp"
+#include "support/reference_apparatus.hpp"
 
 namespace silotwin::vision::testing {
 
@@ -20,27 +21,9 @@ namespace silotwin::vision::testing {
 // wide, the piston 82 px tall).
 inline std::string ExperimentText(bool with_scale, double overweight_g = 0.0,
                                   const std::string& extra_camera = "") {
-  return fmt::format(R"(name = "test"
-[silo]
-diameter_mm = 40.0
-orifice_mm = 15.0
-height_mm = 300.0
-fill_height_mm = 150.0
-[grains]
-diameter_mm = 1.0
-density_kg_m3 = 2500.0
-bulk_density_kg_m3 = 1470.0
-[piston]
-height_mm = 37.0
-diameter_mm = 39.5
-mass_g = 130.0
-overweight_g = {}
-[camera]
-fps = 25.0
-{}{}
-)",
-                     overweight_g, with_scale ? "mm_per_px = 0.45\nbase_y_px = 490.0\n" : "",
-                     extra_camera);
+  return silotwin::testing::ReferenceApparatusToml(
+      "test", overweight_g,
+      (with_scale ? "mm_per_px = 0.45\nbase_y_px = 490.0\n" : "") + extra_camera + "\n");
 }
 
 inline Experiment TestExperiment(bool with_scale = true, double overweight_g = 0.0,
