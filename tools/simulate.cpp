@@ -24,6 +24,7 @@ struct SimulateArgs {
   std::string csv;
   std::string packings;
   bool resume = false;
+  bool no_energy_balance = false;
 };
 
 }  // namespace
@@ -38,6 +39,9 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
                  "folder of settled packings, reused by runs with the same key (default: "
                  "packings/ beside the output)");
   cmd.add_flag("--resume", a->resume, "continue an interrupted run from RUN.h5.resume");
+  cmd.add_flag("--no-energy-balance", a->no_energy_balance,
+               "skip the energy tallies (no W_D, P_mean or energy closure; faster): a run read for "
+               "Q, h and P_bottom only");
   cmd.footer(
       "Examples:\n"
       "  silotwin simulate data_samples/scenes/unforced_small.toml -o unforced.h5 --csv "
@@ -56,6 +60,7 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
                           ? std::filesystem::absolute(o.output).parent_path() / "packings"
                           : std::filesystem::path(a->packings);
     o.resume = a->resume;
+    o.energy_balance = !a->no_energy_balance;
     o.interrupt = &g_interrupt;
     std::signal(SIGINT, OnSignal);
     std::signal(SIGTERM, OnSignal);
@@ -81,7 +86,8 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
     fmt::print("  Beverloo         Q = {:.4g} grains/s (C = {:g}, k = {:g})\n",
                scene.experiment.beverloo_flow_per_s(), scene.experiment.beverloo.C,
                scene.experiment.beverloo.k);
-    fmt::print("  energy closure   {:.3g} % of the work put in\n", 100 * s.closure_error);
+    if (o.energy_balance)
+      fmt::print("  energy closure   {:.3g} % of the work put in\n", 100 * s.closure_error);
     fmt::print("  speed            {:.1f} s wall, {:.3g} particle-steps/s\n", s.wall_s,
                s.particle_steps_per_s);
     fmt::print("  output           {}{}\n", a->output, a->csv.empty() ? "" : ", " + a->csv);

@@ -30,8 +30,10 @@ TwinReplay::TwinReplay(twin::Scene scene, std::filesystem::path work_dir)
 }
 
 std::string TwinReplay::identity() const {
-  return fmt::format("silotwin twin {}\n{}\n{}", Version(), scene_.source_text,
-                     scene_.experiment.source_text);
+  // VersionDetail names the git revision the engine was built from: a cached replay of an older
+  // engine (or of the exact-tally pair law, see Simulate) is never taken for a new one.
+  return fmt::format("silotwin twin {}; replay without energy tallies\n{}\n{}", VersionDetail(),
+                     scene_.source_text, scene_.experiment.source_text);
 }
 
 bool TwinReplay::has_parameter(const std::string& name) const {
@@ -61,6 +63,7 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
   options.output = work_dir_ / fmt::format("replay_{}_{}.h5", ::getpid(), ++counter_);
   options.packing_cache = work_dir_ / "packings";
   options.progress = false;
+  options.energy_balance = false;  // a replay reads Q, h and P_bottom: the batched pair law
   if (stop.h_below_mm > 0) options.stop_below_h_mm = stop.h_below_mm;
   twin::SimulateSummary summary;
   try {

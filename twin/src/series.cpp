@@ -35,7 +35,7 @@ std::vector<double> FlowFromCrossings(const std::vector<double>& crossings_s,
 }
 
 Run DischargeRecorder::build(const Scene& scene, double t_end_s,
-                             const EnergyBalance& balance) const {
+                             const std::optional<EnergyBalance>& balance) const {
   const Experiment& e = scene.experiment;
   Run run;
   run.name = scene.name;
@@ -82,22 +82,26 @@ Run DischargeRecorder::build(const Scene& scene, double t_end_s,
   run.add("P_bottom_Pa", column([](const Sample& s) { return s.P_bottom_Pa; }),
           "vertical contact force of the grains on the base plate (and plug) over the silo "
           "cross-section A_s, averaged over the output interval");
-  run.add("P_mean_Pa", p_mean,
-          "mean pressure trace(sigma)/3 of the grains in the column 0 < z < h, from the contact "
-          "stress tensor sum over contacts of l (x) f over the column volume A_s h, averaged over "
-          "the output interval");
-  run.add("W_D_W", w_d,
-          "power dissipated at the contacts (normal and tangential damping, Coulomb sliding, "
-          "rolling), summed exactly per contact and step, over the output interval");
-  run.add("W_in_W", column([](const Sample& s) { return s.W_in_W; }),
-          "power put in by gravity on grains and piston and by the piston load, over the output "
-          "interval");
   run.add("E_kin_J", column([](const Sample& s) { return s.E_kin_J; }),
           "kinetic energy of the grains (translation and rotation) and the piston");
-  run.add("E_el_J", column([](const Sample& s) { return s.E_el_J; }),
-          "elastic energy stored in the contacts (Hertz normal 2/5 kn delta^2, tangential "
-          "1/2 kt s^2)");
-  run.add("W_D_star", w_star, "scaled dissipation (rho_b/m) W_D / (P_mean Q), dimensionless", "1");
+  if (balance) {
+    run.add(
+        "P_mean_Pa", p_mean,
+        "mean pressure trace(sigma)/3 of the grains in the column 0 < z < h, from the contact "
+        "stress tensor sum over contacts of l (x) f over the column volume A_s h, averaged over "
+        "the output interval");
+    run.add("W_D_W", w_d,
+            "power dissipated at the contacts (normal and tangential damping, Coulomb sliding, "
+            "rolling), summed exactly per contact and step, over the output interval");
+    run.add("W_in_W", column([](const Sample& s) { return s.W_in_W; }),
+            "power put in by gravity on grains and piston and by the piston load, over the output "
+            "interval");
+    run.add("E_el_J", column([](const Sample& s) { return s.E_el_J; }),
+            "elastic energy stored in the contacts (Hertz normal 2/5 kn delta^2, tangential "
+            "1/2 kt s^2)");
+    run.add("W_D_star", w_star, "scaled dissipation (rho_b/m) W_D / (P_mean Q), dimensionless",
+            "1");
+  }
 
   run.files["experiment.toml"] = e.source_text;
   run.files["scene.toml"] = scene.source_text;
@@ -117,12 +121,14 @@ Run DischargeRecorder::build(const Scene& scene, double t_end_s,
   run.numbers["piston_present"] = scene.piston.present ? 1.0 : 0.0;
   run.numbers["grains_out"] = static_cast<double>(crossings_.size()) * scene.grains_per_parcel();
   run.numbers["t_end_s"] = t_end_s;
-  run.numbers["energy_in_J"] = balance.work_in_J;
-  run.numbers["energy_dissipated_J"] = balance.dissipated_J;
-  run.numbers["energy_delta_kinetic_J"] = balance.delta_kinetic_J;
-  run.numbers["energy_delta_elastic_J"] = balance.delta_elastic_J;
-  run.numbers["energy_removed_kinetic_J"] = balance.removed_kinetic_J;
-  run.numbers["energy_closure_error"] = balance.closure_error();
+  if (balance) {
+    run.numbers["energy_in_J"] = balance->work_in_J;
+    run.numbers["energy_dissipated_J"] = balance->dissipated_J;
+    run.numbers["energy_delta_kinetic_J"] = balance->delta_kinetic_J;
+    run.numbers["energy_delta_elastic_J"] = balance->delta_elastic_J;
+    run.numbers["energy_removed_kinetic_J"] = balance->removed_kinetic_J;
+    run.numbers["energy_closure_error"] = balance->closure_error();
+  }
   run.stamp(Provenance::Current());
   run.validate();
   return run;

@@ -545,7 +545,7 @@ bool Simulation::settle_piston() {
 void Simulation::open_orifice() {
   t_.engine.set_wall_enabled(t_.plug, false);
   t_.engine.set_wall_enabled(t_.base, true);
-  t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+  if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
   b_.column_h_m = s_.piston.present
                       ? t_.engine.body(t_.piston).z_m
                       : FreeSurface_m(t_.engine, tube_radius_, 2 * s_.parcel_diameter_m());
@@ -628,8 +628,9 @@ void Simulation::remove_fallen() {
 void Simulation::accumulate_pressures() {
   const dem::Tallies& tal = t_.engine.tallies();
   b_.p_bottom_sum += -t_.engine.wall_force(t_.base).z / area_;
-  b_.p_mean_sum +=
-      (tal.stress_sum[0] + tal.stress_sum[4] + tal.stress_sum[8]) / (3 * area_ * b_.column_h_m);
+  if (o_.energy_balance)  // the stress sum is a tally
+    b_.p_mean_sum +=
+        (tal.stress_sum[0] + tal.stress_sum[4] + tal.stress_sum[8]) / (3 * area_ * b_.column_h_m);
   b_.avg_steps += 1;
 }
 
@@ -795,7 +796,9 @@ EnergyBalance Simulation::balance() const {
 }
 
 void Simulation::write_outputs(const std::string& status) const {
-  Run run = rec_.build(s_, b_.t_open_s > 0 ? since_open() : 0.0, balance());
+  std::optional<EnergyBalance> energies;
+  if (o_.energy_balance) energies = balance();
+  Run run = rec_.build(s_, b_.t_open_s > 0 ? since_open() : 0.0, energies);
   run.info["status"] = status;
   run.info["stop_reason"] = stop_reason_;
   run.numbers["dt_s"] = dt_;
@@ -863,7 +866,7 @@ void Simulation::load_resume() {
   // The piston's drag load and the stress region are set-up, not state: set them again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
     if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
-    t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+    if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
     dem::StressRegion region;
     region.radius = tube_radius_;
     region.z_min = 0;
@@ -905,7 +908,7 @@ SimulateSummary Simulation::run() {
     if (c[z] > c[a])
       sum.mean_Q_per_s = static_cast<double>(z - a) * s_.grains_per_parcel() / (c[z] - c[a]);
   }
-  sum.closure_error = balance().closure_error();
+  sum.closure_error = o_.energy_balance ? balance().closure_error() : std::nan("");
   sum.wall_s = std::chrono::duration<double>(Clock::now() - start_).count();
   sum.particle_steps_per_s = sum.wall_s > 0 ? particle_steps_ / sum.wall_s : 0;
   sum.packing_reused = b_.packing_reused;

@@ -3,6 +3,7 @@
 // which Q is computed with a centred window once the run (or its interruption) ends.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -60,8 +61,10 @@ class DischargeRecorder {
 
   // The run in the shared schema: columns with units and descriptions, the experiment and scene
   // verbatim, the scaling knobs and the Q window in numbers, provenance stamped. `t_end_s` is the
-  // simulated discharge time reached.
-  Run build(const Scene& scene, double t_end_s, const EnergyBalance& balance) const;
+  // simulated discharge time reached. Without a `balance` (a run that did not tally energies) the
+  // run has no energy or stress-tally columns (P_mean_Pa, W_D_W, W_in_W, E_el_J, W_D_star) and no
+  // energy_* numbers.
+  Run build(const Scene& scene, double t_end_s, const std::optional<EnergyBalance>& balance) const;
 
  private:
   std::vector<Sample> samples_;

@@ -12,7 +12,8 @@
 //              they are a diameter below it; samples every [output] interval_s; stops by [run]
 //              until.
 // The energy balance (work of gravity and load = dissipation + change of kinetic and elastic energy
-// + kinetic energy carried out by removed grains) is computed from the opening on and reported.
+// + kinetic energy carried out by removed grains) is computed from the opening on and reported
+// (unless SimulateOptions::energy_balance is off).
 //
 // A DEM watchdog (non-finite state, overlap, speed, kinetic energy) stops the run with a RunError
 // that names the grain and where the state at that moment and the series so far were saved.
@@ -43,6 +44,11 @@ struct SimulateOptions {
   // is complete: a calibration needs a replay only down to its fitted window.
   std::optional<double> stop_below_h_mm;
   bool progress = true;
+  // Tally the energies (and the contact stress) from the opening on: the energy balance, W_D, the
+  // mean pressure. Off, the run has none of them (no P_mean_Pa, W_D_W, W_in_W, E_el_J, W_D_star
+  // columns) and the engine runs its batched pair law instead of the exact tally's scalar one:
+  // for a replay that reads only Q, h and the bottom pressure (a calibration).
+  bool energy_balance = true;
 };
 
 struct SimulateSummary {
@@ -55,7 +61,7 @@ struct SimulateSummary {
   double t_end_s = 0;        // discharge time reached
   double grains_out = 0;     // real grains through the orifice
   double mean_Q_per_s = 0;   // over the middle of the discharge: 20 % to 80 % of the grains out
-  double closure_error = 0;  // |in - out| / in of the energy balance
+  double closure_error = 0;  // |in - out| / in of the energy balance (NaN: not tallied)
   double wall_s = 0;         // this invocation
   double particle_steps_per_s = 0;
   bool packing_reused = false;
