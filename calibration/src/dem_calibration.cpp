@@ -630,6 +630,12 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   std::vector<MeasuredTarget> targets;
   for (const auto& run : measured) {
     targets.push_back(MakeTarget(run, options.residuals));
+    ReplayCondition& condition = targets.back().condition;
+    for (std::size_t k = 0; k + 1 < targets.size(); ++k)
+      if (targets[k].condition.overweight_g == condition.overweight_g &&
+          targets[k].condition.piston_present == condition.piston_present &&
+          targets[k].condition.experiment.source_text == condition.experiment.source_text)
+        ++condition.repeat;
     if (!SameApparatus(targets.back().condition.experiment, model.experiment()))
       throw InputError(
           fmt::format("{}: its experiment ({}) is not the scene's apparatus ({}): silo, "

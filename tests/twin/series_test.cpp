@@ -73,6 +73,17 @@ TEST(DischargeRecorder, RunReadsBackInTheSharedSchema) {
   EXPECT_EQ(r.numbers.at("Q_window_s"), 0.02);
   EXPECT_EQ(r.numbers.at("coarse_graining"), 1.0);
   EXPECT_TRUE(r.info.count("tool_version"));
+
+  // A run without the energy tallies (a calibration's replay) has no column or number that would
+  // need them, and the rest unchanged.
+  const silotwin::Run lean = rec.build(scene, 0.2, std::nullopt);
+  for (const char* c : {"P_mean_Pa", "W_D_W", "W_in_W", "E_el_J", "W_D_star"})
+    EXPECT_EQ(lean.find(c), nullptr) << c;
+  for (const char* c : {"energy_in_J", "energy_dissipated_J", "energy_closure_error"})
+    EXPECT_EQ(lean.numbers.count(c), 0u) << c;
+  for (const char* c : {"t_s", "h_mm", "Q_per_s", "N_in_silo", "P_bottom_Pa", "E_kin_J"})
+    ASSERT_NE(lean.find(c), nullptr) << c;
+  EXPECT_EQ(lean.at("Q_per_s").values, r.at("Q_per_s").values);
   std::filesystem::remove_all(dir);
 }
 

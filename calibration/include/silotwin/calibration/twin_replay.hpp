@@ -6,7 +6,9 @@
 // ReplayStop: a replay stops once h has fallen below the stop's h_below_mm (half a Q window later,
 // so that Q there is complete), or at its max_time_s (which replaces the scene's own [run]
 // duration_s: a replay may flow slower than the measured run), or by the scene's own stop rule,
-// whichever comes first. Snapshots are off.
+// whichever comes first. Snapshots are off, and so are the energy tallies (a replay reads Q, h and
+// P_bottom). Repeat k of a condition (ReplayCondition::repeat) is replayed from fill seed + k: the
+// measured repeats should come from other seeds.
 // Safe for concurrent calls: each writes its own scratch file; twin::Simulate keeps no shared
 // mutable state (tested: two concurrent replays equal two sequential ones bit for bit).
 #pragma once
