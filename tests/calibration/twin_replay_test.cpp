@@ -65,7 +65,10 @@ TEST_F(TwinReplayTest, ConcurrentReplaysEqualSequentialOnesBitForBit) {
   const twin::Scene scene = LoadTestScene();
   const std::vector<std::string> names = {"friction", "young_modulus_Pa"};
   const std::vector<double> a_values = {0.5, 70e6}, b_values = {0.4, 70e6};
-  const ReplayCondition light = Condition(scene, 10), heavy = Condition(scene, 30);
+  // 15 g at most: at 20-30 g the piston's end on the last grains of this 400-grain column trips
+  // the overlap watchdog for some packings, with or without the energy tallies (2 and 4 of 8
+  // seed x load runs), so the replays here would test the watchdog's margin, not concurrency.
+  const ReplayCondition light = Condition(scene, 5), heavy = Condition(scene, 15);
   // Sequential, in one work folder: the second replay of the same material reuses the first one's
   // settled packing.
   const TwinReplay sequential(scene, dir_ / "sequential");
