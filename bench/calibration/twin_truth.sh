@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Synthetic truth on the real twin, end to end through the CLI: the twin "measures" the forced
-# scene data_samples/scenes/calib_forced.toml at its truth (friction 0.5, Y = 70 MPa) from another
-# packing (fill seed 2), then `silotwin calibrate` fits friction and stiffness from friction 0.3
-# and a 3x stiffness with replays from the scene's own packing (seed 1), 2 replays at a time.
+# scene data_samples/scenes/calib_forced.toml at its truth (friction 0.5, Y = 70 MPa) at two
+# overweights (3.5 g and 7 g), two repeats each from other packings (fill seeds 11 and 12), then
+# `silotwin calibrate` fits friction and stiffness from friction 0.3 and a 3x stiffness, replaying
+# repeat k of each load from fill seed 1 + k, 2 replays at a time. The same calibration as
+# tests/calibration/twin_truth_long_test.cpp (which asserts the criteria on it).
 #   bench/calibration/twin_truth.sh [BUILD_DIR] [WORK_DIR]
 # Prints the calibration's summary; the timings are in WORK_DIR/time.txt (wall and CPU seconds).
 set -euo pipefail
@@ -11,14 +13,23 @@ build="${1:-$here/build}"
 work="${2:-$(mktemp -d /tmp/silotwin_twin_truth.XXXXXX)}"
 silotwin="$build/bin/silotwin"
 mkdir -p "$work"
-cp "$here/data_samples/scenes/small_experiment.toml" "$work/"
-sed 's/^seed = 1$/seed = 2/' "$here/data_samples/scenes/calib_forced.toml" > "$work/truth.toml"
-grep -q '^seed = 2$' "$work/truth.toml"
-"$silotwin" --quiet simulate "$work/truth.toml" -o "$work/measured.h5"
+cp "$here/data_samples/scenes/forced_experiment.toml" "$work/"
+measured=()
+for ow in 3.5 7; do
+  for seed in 11 12; do
+    sed -e "s/^seed = 1$/seed = $seed/" -e "s/^overweight_g = .*/overweight_g = $ow/" \
+      "$here/data_samples/scenes/calib_forced.toml" > "$work/truth_ow${ow}_s$seed.toml"
+    grep -q "^seed = $seed$" "$work/truth_ow${ow}_s$seed.toml"
+    "$silotwin" --quiet simulate "$work/truth_ow${ow}_s$seed.toml" \
+      -o "$work/measured_ow${ow}_s$seed.h5" --packings "$work/packings" --no-energy-balance \
+      > /dev/null
+    measured+=("$work/measured_ow${ow}_s$seed.h5")
+  done
+done
 /usr/bin/time -f "calibrate: %e s wall, %U s user, %S s system" -o "$work/time.txt" \
-  "$silotwin" calibrate --measured "$work/measured.h5" \
+  "$silotwin" calibrate --measured "${measured[@]}" \
   --scene "$here/data_samples/scenes/calib_forced.toml" --fit friction,young \
-  --bounds friction=0.1:1.0,young=7e6:1e9 --start friction=0.3,young=2.1e8 --jobs 2 \
+  --bounds friction=0.1:1.0,young=50e6:7e8 --start friction=0.3,young=2.1e8 --jobs 2 \
   -o "$work/CALIB.h5"
 cat "$work/time.txt"
 echo "work folder: $work"
