@@ -44,8 +44,12 @@ void WriteCalibration(const std::filesystem::path& file, const CalibrationResult
     history.set_attr("description", c.description, c.name);
   }
   const h5::Group residuals = root.create_group("residuals");
-  for (const auto& res : r.residuals) {
-    const h5::Group g = residuals.create_group(res.run);
+  // A run's name may hold '/' (the CLI names a run "FILE.h5:RUN"), which HDF5 reads as a path: the
+  // group is the run's index, its name an attribute.
+  for (std::size_t i = 0; i < r.residuals.size(); ++i) {
+    const RunResidual& res = r.residuals[i];
+    const h5::Group g = residuals.create_group(fmt::format("{:04d}", i));
+    g.set_attr("run", res.run);
     g.set_attr("rms", res.rms);
     g.set_attr("max_rel", res.max_rel);
     g.set_attr("n_points", res.n_points);
@@ -103,9 +107,9 @@ CalibrationResult ReadCalibration(const std::filesystem::path& file) {
     const h5::Group residuals = root.open_group("residuals");
     for (const auto& run : residuals.children()) {
       const h5::Group g = residuals.open_group(run);
-      r.residuals.push_back(RunResidual{run, g.double_attr("rms").value_or(0),
-                                        g.double_attr("max_rel").value_or(0),
-                                        g.double_attr("n_points").value_or(0)});
+      r.residuals.push_back(
+          RunResidual{g.string_attr("run").value_or(run), g.double_attr("rms").value_or(0),
+                      g.double_attr("max_rel").value_or(0), g.double_attr("n_points").value_or(0)});
     }
     const h5::Group files = root.open_group("files");
     for (const auto& name : files.children()) r.files[name] = files.read_string(name);

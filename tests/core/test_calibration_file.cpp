@@ -21,7 +21,9 @@ TEST(CalibrationFile, RoundTrip) {
   r.history.add("young_modulus_Pa", {2.1e8, 1e8, 7.1e7}, "", "Pa");
   r.history.add("cost", {10.0, 2.0, 1.0});
   r.history.add("wall_s", {30.0, 31.0, 29.5});
-  r.residuals = {{"forced_130g", 0.8, 0.04, 120}};
+  // The CLI names a run "FILE.h5:RUN", slashes included.
+  r.residuals = {{"forced_130g", 0.8, 0.04, 120},
+                 {"/tmp/m/ow7_s11.h5:calib_forced", 1.1, 0.05, 40}};
   r.files["calibrated_scene.toml"] = "experiment = \"experiment.toml\"\n";
   r.info["command_line"] = "silotwin calibrate ...";
   r.numbers["final_cost"] = 1.0;
@@ -38,8 +40,10 @@ TEST(CalibrationFile, RoundTrip) {
   EXPECT_EQ(back.correlation, r.correlation);
   EXPECT_EQ(back.history.at("cost").values, r.history.at("cost").values);
   EXPECT_EQ(back.history.at("young_modulus_Pa").unit, "Pa");
-  ASSERT_EQ(back.residuals.size(), 1u);
+  ASSERT_EQ(back.residuals.size(), 2u);
   EXPECT_EQ(back.residuals[0].max_rel, 0.04);
+  EXPECT_EQ(back.residuals[0].run, "forced_130g");
+  EXPECT_EQ(back.residuals[1].run, "/tmp/m/ow7_s11.h5:calib_forced");
   EXPECT_EQ(back.files, r.files);
   EXPECT_EQ(back.info.at("command_line"), "silotwin calibrate ...");
   EXPECT_EQ(back.numbers.at("final_cost"), 1.0);
