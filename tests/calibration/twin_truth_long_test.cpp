@@ -18,12 +18,13 @@
 // DISABLED: it does not pass. The same calibration through the CLI (bench/calibration/
 // twin_truth.sh, 12:14-12:44 UTC 13 Dec, load 5-9: 112 replays, 1,111 CPU-s, 30 evaluations, 1
 // failed) gave friction 0.450 +- 0.005 and Y = 85.4 +- 3.2 MPa: the friction is 10 reported
-// sigma from the truth, the stiffness 4.6. The fit found what the measured runs say within their
+// sigma from the truth, the stiffness ~5. The fit found what the measured runs say within their
 // realisation noise (the two measured repeats at 3.5 g differ by 9 % in mean Q, 2730 / 2981
-// grains/s; 0.05 of friction makes ~2 %); the reported errors are what is wrong: they count the 20
+// grains/s; 0.05 of friction makes 1-2 %); the reported errors are what is wrong: they count the 20
 // h cells of a curve as independent, but a packing's realisation shifts the whole curve (weighted
-// residuals rms 1.4-3.4, not 1). An honest error needs the curve-level (repeat-to-repeat) spread,
-// and then this scene's 4 runs of ~800 grains each would not reach 0.05. Run it with
+// residuals rms 1.4-3.4, not 1). An honest error needs the curve-level (repeat-to-repeat) spread;
+// by the spread seen (0.2-9 % in mean Q between packings) it would be ~0.05-0.1 with this scene's
+// four runs of ~800 grains through the window (an estimate, not measured). Run it with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
 #include <unistd.h>
