@@ -65,6 +65,11 @@ CommandRunner SetupTrack(CLI::App& cmd) {
                    tr.calibration.Summary());
       spdlog::info("{}: start at frame {:g}, end at frame {:g}; h noise {:.4f} mm", v,
                    run.numbers["start_frame"], run.numbers["end_frame"], run.numbers["h_noise_mm"]);
+      spdlog::info(
+          "{}: {:.3f} s: frame 0's scene {:.3f} s, decoding {:.3f} s, per-frame registration "
+          "{:.3f} s, refinement {:.3f} s",
+          v, tr.wall_seconds, tr.setup_seconds, tr.decode_seconds, tr.frame_work_seconds,
+          tr.refine_seconds);
       runs.push_back(std::move(run));
     }
     if (runs.size() >= 2) {

@@ -36,6 +36,32 @@ TEST(CubicSpline, InterpolatesItsSamplesAndSmoothFunctionsExactly) {
   }
 }
 
+// The box mean (motion blur) through the antiderivative against a fine midpoint rule, and the
+// exact integral of sin over the box for a spline through sin (spline error ~1e-4 at 0.3 rad per
+// sample, so 1e-3 is the spline's own accuracy, not the integration's; away from the ends, where
+// the mirror boundary bends a sloped function).
+TEST(CubicSpline, BoxMeanIsTheIntegralOverTheBox) {
+  std::vector<double> s;
+  for (int k = 0; k < 60; ++k) s.push_back(std::sin(0.3 * k) + 0.01 * k);
+  const CubicSpline spline(s, 5.0, 0.25);
+  for (double a : {6.3, 9.87, 12.1})
+    for (double length : {0.05, 0.7, 2.3, 6.0}) {
+      const double b = a + length;
+      ASSERT_TRUE(spline.has_exact_mean(a, b));
+      double midpoint = 0;
+      const int n = 20000;
+      for (int i = 0; i < n; ++i) midpoint += spline.value(a + (i + 0.5) / n * length);
+      midpoint /= n;
+      EXPECT_NEAR(spline.mean(a, b), midpoint, 1e-9) << a << " " << length;
+      const double ua = (a - 5.0) / 0.25, ub = (b - 5.0) / 0.25;
+      const double exact =
+          (std::cos(0.3 * ua) - std::cos(0.3 * ub)) / (0.3 * (ub - ua)) + 0.01 * 0.5 * (ua + ub);
+      EXPECT_NEAR(spline.mean(a, b), exact, 1e-3);
+    }
+  EXPECT_FALSE(spline.has_exact_mean(5.0, 6.0));  // reaches the mirrored coefficients
+  EXPECT_TRUE(std::isnan(spline.mean(18.0, 20.0)));
+}
+
 TEST(EdgeCentroid, ExactForAreaSampledEdgesOfAnyBlur) {
   for (double sigma : {0.0, 0.4, 1.2})
     for (double edge = 10.0; edge < 11.0; edge += 0.13) {
@@ -68,6 +94,32 @@ TEST(Register, RecoversSubPixelShiftGainAndOffset) {
     EXPECT_NEAR(r->shift, d, 5e-3);
     EXPECT_NEAR(r->gain, 1.1, 1e-3);
     EXPECT_NEAR(r->offset, -0.05, 1e-3);
+  }
+}
+
+// A frame blurred by 2.5 rows of travel, registered with that blur against the sharp reference
+// (both through the exact box mean): the same shift as without blur.
+TEST(Register, RecoversTheShiftOfAMotionBlurredFrame) {
+  auto sharp = [](double x) {
+    return 0.4 + 0.4 * SampledStep(0, 20 - x, 0.7) - 0.2 * SampledStep(0, 50 - x, 0.7);
+  };
+  std::vector<double> ref;
+  for (int k = 0; k < 320; ++k) ref.push_back(sharp(0.25 * k));
+  const CubicSpline spline(ref, 0.0, 0.25);
+  const double length = 2.5;
+  for (double d : {0.0, 0.3, -1.7}) {
+    std::vector<double> cur;
+    for (int k = 0; k < 80; ++k) {
+      double v = 0;
+      for (int i = 0; i < 400; ++i) v += sharp(k - d + ((i + 0.5) / 400 - 0.5) * length);
+      cur.push_back(0.9 * v / 400 + 0.02);
+    }
+    RegistrationParams p;
+    p.blur_rows = length;
+    const auto r = Register(spline, 15, 55, cur, 0.0, std::round(d), p);
+    ASSERT_TRUE(r.has_value()) << d;
+    EXPECT_NEAR(r->shift, d, 5e-3);
+    EXPECT_NEAR(r->gain, 0.9, 1e-3);
   }
 }
 
@@ -113,6 +165,37 @@ TEST(FitCubicSpline, RecoversTheContinuousProfileFromScatteredShiftedSamples) {
 
 // Faces located on a continuous profile: the blurred-step-plus-line fit finds the edge under
 // defocus and with tilted plateaus (texture), where a mid-level crossing would move.
+// Motion blur: samples that are the profile averaged over boxes of 0.5-3 rows (the travel during
+// the exposure). The fit through the same boxes recovers the sharp profile (deblurs), to the
+// accuracy of the unblurred fit above.
+TEST(FitCubicSpline, DeblursSamplesAveragedOverKnownBoxes) {
+  auto piston = [](double x) {
+    return 0.4 + 0.4 * SampledStep(0, 20 - x, 0.8) - 0.2 * SampledStep(0, 30 - x, 0.8);
+  };
+  auto boxed = [&](double x, double length) {
+    double v = 0;
+    const int n = 400;
+    for (int i = 0; i < n; ++i) v += piston(x + ((i + 0.5) / n - 0.5) * length);
+    return v / n;
+  };
+  std::vector<double> xs, vs, ls;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> phase(-0.5, 0.5), length(0.5, 3.0);
+  for (int f = 0; f < 120; ++f) {
+    const double d = phase(rng), l = length(rng);
+    for (int k = 10; k <= 40; ++k)
+      xs.push_back(k - d), vs.push_back(boxed(k - d, l)), ls.push_back(l);
+  }
+  const CubicSpline fit = FitCubicSpline(xs, vs, 12, 38, 0.25, 1e-3, &ls);
+  double worst = 0;
+  for (double x = 14; x <= 36; x += 0.01)
+    worst = std::max(worst, std::abs(fit.value(x) - piston(x)));
+  EXPECT_LT(worst, 4e-3);
+  // and the model of a blurred sample is the box mean of the fit
+  const BoxBlur box(2.0);
+  EXPECT_NEAR(box.Value(fit, 25.3), boxed(25.3, 2.0), 2e-3);
+}
+
 TEST(FitBlurredEdge, FindsTheEdgeUnderBlurAndTiltedPlateaus) {
   for (double sigma : {0.0, 0.7, 1.5})
     for (double edge = 20.0; edge < 21.0; edge += 0.17) {

@@ -90,6 +90,13 @@ CubicSpline::CubicSpline(std::vector<double> s, double origin, double spacing)
     for (double& c : s) c *= 6.0;
   }
   coefficients_ = std::move(s);
+  UpdatePrefix();
+}
+
+void CubicSpline::UpdatePrefix() {
+  prefix_.assign(coefficients_.size() + 1, 0.0);
+  for (std::size_t k = 0; k < coefficients_.size(); ++k)
+    prefix_[k + 1] = prefix_[k] + coefficients_[k];
 }
 
 namespace {
@@ -131,7 +138,47 @@ CubicSpline CubicSpline::FromCoefficients(std::vector<double> coefficients, doub
   s.coefficients_ = std::move(coefficients);
   s.origin_ = origin;
   s.spacing_ = spacing;
+  s.UpdatePrefix();
   return s;
+}
+
+namespace {
+// Integral of the centred cubic B-spline basis from -2 to t (0 below -2, 1 above 2).
+inline double IntegratedBspline3(double t) {
+  if (t <= -2) return 0;
+  if (t >= 2) return 1;
+  if (t <= -1) {
+    const double u = (2 + t) * (2 + t);
+    return u * u / 24;
+  }
+  if (t >= 1) {
+    const double u = (2 - t) * (2 - t);
+    return 1 - u * u / 24;
+  }
+  const double t2 = t * t;
+  return 0.5 + t * (2.0 / 3.0 - t2 / 3.0) + (t < 0 ? -1 : 1) * t2 * t2 / 8;
+}
+}  // namespace
+
+double CubicSpline::Antiderivative(double u) const {
+  const int n = static_cast<int>(coefficients_.size());
+  const int k = static_cast<int>(std::floor(u));
+  double v = prefix_[static_cast<std::size_t>(std::clamp(k - 1, 0, n))];
+  for (int j = std::max(0, k - 1); j <= std::min(n - 1, k + 2); ++j)
+    v += coefficients_[static_cast<std::size_t>(j)] * IntegratedBspline3(u - j);
+  return v;
+}
+
+bool CubicSpline::has_exact_mean(double a, double b) const {
+  // Coefficients beyond the ends are mirrored by value(); their integral is not kept.
+  const double ua = (a - origin_) / spacing_, ub = (b - origin_) / spacing_;
+  return ua >= 1 && ub <= static_cast<double>(coefficients_.size()) - 2 && ub > ua;
+}
+
+double CubicSpline::mean(double a, double b) const {
+  if (!has_exact_mean(a, b)) return std::numeric_limits<double>::quiet_NaN();
+  const double ua = (a - origin_) / spacing_, ub = (b - origin_) / spacing_;
+  return (Antiderivative(ub) - Antiderivative(ua)) / (ub - ua);
 }
 
 CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
@@ -161,13 +208,21 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
     const BoxBlur box(blur_rows ? (*blur_rows)[s] : 0.0);
     const int first = static_cast<int>(std::floor((x[s] - origin) / spacing)) - 1 - reach;
     std::fill(row.begin(), row.end(), 0.0);
-    for (int p = 0; p < box.points(); ++p) {
-      const double u = (x[s] + box.Offset(p) - origin) / spacing, fk = std::floor(u);
+    const double u = (x[s] - origin) / spacing;
+    if (box.length() > 0) {
+      // each basis function integrated exactly over the box (the knots beyond [begin, end]
+      // keep every box inside the coefficients)
+      const double half = 0.5 * box.length() / spacing, ua = u - half, ub = u + half;
+      for (int j = static_cast<int>(std::floor(ua)) - 1; j <= static_cast<int>(std::floor(ub)) + 2;
+           ++j)
+        row[static_cast<std::size_t>(j - first)] =
+            (IntegratedBspline3(ub - j) - IntegratedBspline3(ua - j)) / (ub - ua);
+    } else {
+      const double fk = std::floor(u);
       const int k = static_cast<int>(fk);
       double w[4], dw[4];
       Bspline3(u - fk, w, dw);
-      for (int i = 0; i < 4; ++i)
-        row[static_cast<std::size_t>(k - 1 + i - first)] += w[i] / box.points();
+      for (int i = 0; i < 4; ++i) row[static_cast<std::size_t>(k - 1 + i - first)] = w[i];
     }
     for (int i = 0; i <= kBand; ++i) {
       const double ri = row[static_cast<std::size_t>(i)];
@@ -219,19 +274,26 @@ double CubicSpline::derivative(double x) const {
 // ---- registration ----
 
 BoxBlur::BoxBlur(double length) : length_(std::max(0.0, length)) {
+  // Under a thousandth of a row the box changes a value by L^2 s'' / 24 < 1e-7 s'': sharp (and
+  // the exact mean's difference quotient would be rounding noise).
+  if (length_ < 1e-3) length_ = 0;
   points_ = std::max(1, static_cast<int>(std::ceil(length_ / 0.25)));
 }
-double BoxBlur::Offset(int j) const { return ((j + 0.5) / points_ - 0.5) * length_; }
 double BoxBlur::Value(const CubicSpline& s, double x) const {
-  if (points_ == 1) return s.value(x);
-  double v = 0;
-  for (int j = 0; j < points_; ++j) v += s.value(x + Offset(j));
+  if (length_ == 0) return s.value(x);
+  if (s.has_exact_mean(x - 0.5 * length_, x + 0.5 * length_))
+    return s.mean(x - 0.5 * length_, x + 0.5 * length_);
+  double v = 0;  // near the ends: midpoint rule over the mirrored spline
+  for (int j = 0; j < points_; ++j) v += s.value(x + ((j + 0.5) / points_ - 0.5) * length_);
   return v / points_;
 }
 double BoxBlur::Derivative(const CubicSpline& s, double x) const {
-  if (points_ == 1) return s.derivative(x);
+  if (length_ == 0) return s.derivative(x);
+  // d/dx of the box mean: the ends' difference over the length, exact for the value above
+  if (s.has_exact_mean(x - 0.5 * length_, x + 0.5 * length_))
+    return (s.value(x + 0.5 * length_) - s.value(x - 0.5 * length_)) / length_;
   double v = 0;
-  for (int j = 0; j < points_; ++j) v += s.derivative(x + Offset(j));
+  for (int j = 0; j < points_; ++j) v += s.derivative(x + ((j + 0.5) / points_ - 0.5) * length_);
   return v / points_;
 }
 

@@ -423,10 +423,17 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     base_regs.push_back(breg);
   };
 
+  result.setup_seconds = Seconds(Clock::now() - wall_start);
+  double frame_work_seconds = 0;
+  auto track_timed = [&](const Frame& f) {
+    const auto t0 = Clock::now();
+    track_frame(f);
+    frame_work_seconds += Seconds(Clock::now() - t0);
+  };
   Progress progress("track " + video.filename().string(),
                     static_cast<std::size_t>(std::max(0, source->announced_frames())));
   double decode_seconds = 0;
-  track_frame(first);
+  track_timed(first);
   const int limit = opt.max_frames > 0 ? opt.max_frames : std::numeric_limits<int>::max();
   if (opt.pipelined) {
     FrameQueue queue;
@@ -444,7 +451,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     });
     Frame f;
     while (queue.Pop(f)) {
-      track_frame(f);
+      track_timed(f);
       progress.update(static_cast<double>(frames.size()));
     }
     decoder.join();
@@ -454,7 +461,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       const auto t0 = Clock::now();
       if (!source->Read(f)) break;
       decode_seconds += Seconds(Clock::now() - t0);
-      track_frame(f);
+      track_timed(f);
       progress.update(static_cast<double>(frames.size()));
     }
   }
@@ -462,6 +469,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   result.timestamps_from = source->timestamps_from();
   result.decode_seconds = decode_seconds;
 
+  result.frame_work_seconds = frame_work_seconds;
+  const auto refine_start = Clock::now();
   // ---- refinement: super-resolved references, registration again ----
   std::vector<double> ref_samples;
   double ref_origin = 0;
@@ -631,6 +640,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     if (std::isfinite(b) && std::isfinite(t)) bottom_in_ref = b, top_in_ref = t;
   }
 
+  result.refine_seconds = Seconds(Clock::now() - refine_start);
   // ---- calibration ----
   const double face_sep = bottom_in_ref - top_in_ref;
   cal.scale_from_piston = e.piston.height_mm / face_sep;

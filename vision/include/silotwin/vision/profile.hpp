@@ -54,13 +54,21 @@ class CubicSpline {
                                       double spacing);
   double value(double x) const;
   double derivative(double x) const;
+  // Mean over [a, b] (a < b), exact: the difference of the antiderivative (prefix sums of the
+  // coefficients plus the integrated basis), so a box of any length costs two evaluations. NaN
+  // where the interval reaches the mirrored coefficients beyond the ends.
+  double mean(double a, double b) const;
+  bool has_exact_mean(double a, double b) const;  // [a, b] clear of the mirrored coefficients
   double begin() const { return origin_; }
   double end() const {
     return origin_ + spacing_ * (static_cast<double>(coefficients_.size()) - 1);
   }
 
  private:
+  void UpdatePrefix();
+  double Antiderivative(double u) const;  // in coefficient units, from coefficient 0 on
   std::vector<double> coefficients_;
+  std::vector<double> prefix_;  // prefix_[k] = c_0 + ... + c_{k-1}
   double origin_ = 0, spacing_ = 1;
 };
 
@@ -75,13 +83,13 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
                            double end, double spacing, double smoothing = 1e-3,
                            const std::vector<double>* blur_rows = nullptr);
 
-// Average over a box of `length` rows centred on x (motion blur during the exposure), by the
-// midpoint rule with points at most a quarter row apart.
+// Average over a box of `length` rows centred on x (motion blur during the exposure): exact
+// (CubicSpline::mean), by the midpoint rule with points at most a quarter row apart only where
+// the box reaches beyond the spline's coefficients.
 class BoxBlur {
  public:
   explicit BoxBlur(double length);
-  int points() const { return points_; }
-  double Offset(int j) const;  // of quadrature point j from the centre
+  double length() const { return length_; }
   double Value(const CubicSpline& s, double x) const;
   double Derivative(const CubicSpline& s, double x) const;
 

@@ -78,6 +78,9 @@ struct TrackResult {
   std::string timestamps_from;
   double exposure = 0;  // fitted, fraction of the frame period (motion blur)
   double decode_seconds = 0, wall_seconds = 0;
+  // Where the wall time goes: frame 0's scene geometry, the per-frame registration (summed over
+  // frames, waits for the decoder excluded) and the refinement after the last frame.
+  double setup_seconds = 0, frame_work_seconds = 0, refine_seconds = 0;
 };
 
 // InputError for unreadable sources, scenes that contradict the experiment file, or a piston
