@@ -317,6 +317,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   const double span = ref_last - ref_first;
 
   double best_d = predicted_shift, best_gain = 1, best_offset = 0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();
   if (params.search_radius > 0) {
     // 1) search: best normalised cross-correlation near the prediction, in whole rows and then
     // in quarter rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
@@ -349,6 +350,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       if (q != 0) try_shift(coarse + 0.25 * q);
 
     if (best_score <= -2) return std::nullopt;
+    correlation = best_score;
   } else {
     // No search: gain and offset from a straight-line fit at the prediction, refitted on the 70 %
     // best-fitting rows so that an occluder cannot skew the start.
@@ -381,6 +383,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   r.shift = best_d;
   r.gain = best_gain;
   r.offset = best_offset;
+  r.correlation = correlation;
   std::vector<double> res;
   double scale = 0;
   for (int it = 0; it < params.max_iterations; ++it) {
@@ -402,13 +405,14 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     scale = std::max(1.4826 * absr[absr.size() / 2], params.noise_floor);
     const double c = params.tukey_c * (it < 3 ? 4.0 : 1.0);  // wide at first: far from the fit
     double A[3][3] = {}, g[3] = {};
-    double wsum = 0, wres2 = 0;
+    double wsum = 0, wres2 = 0, truncated2 = 0;
     int inliers = 0, used = 0;
     for (int k = k0; k <= k1; ++k) {
       const double e = res[static_cast<std::size_t>(k - k0)];
       if (!std::isfinite(e)) continue;
       ++used;
       const double u = e / (c * scale);
+      truncated2 += std::min(e * e, c * scale * c * scale);
       if (std::abs(u) >= 1) continue;
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
@@ -434,6 +438,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     r.shift_sigma = std::sqrt(std::max(0.0, cov(0, 0)));
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
+    r.truncated_rms = std::sqrt(truncated2 / std::max(1, used));
     if (std::abs(step[0]) > params.search_radius + 2.0) return std::nullopt;
     // 1e-4 row: two orders below the accuracy sought; more iterations only cost time
     if (std::abs(step[0]) < 1e-4 && it > 2) break;

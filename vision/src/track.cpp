@@ -363,19 +363,28 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   std::vector<std::optional<Registration>> piston_regs, base_regs;
   std::vector<TrackedFrame> frames;
   double last_shift = 0, prev_shift = 0, prev_velocity = 0, typical_residual = 1e-3;
-  int good = 0;
+  // 1 - the search's best correlation on a typical frame (the noise's share of the profile)
+  double typical_decorrelation = 0;
+  int good = 0, searched = 0;
+  // A wide search (half the window) where the prediction fails: a sudden start from rest or a
+  // sudden stop (a forced discharge moves ~10 rows per frame and starts within one frame).
+  const int wide_search =
+      std::max(search, static_cast<int>(0.5 * (piston_win.last - piston_win.first)));
   auto track_frame = [&](const Frame& f) {
     const double predicted = good >= 2 ? 2 * last_shift - prev_shift : last_shift;
-    const int r0 = static_cast<int>(std::floor(piston_win.first + predicted)) - search;
-    const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + search + 1;
-    StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
-                     static_cast<double>(std::max(0, r0))};
+    auto sample = [&](int reach) {
+      const int r0 = static_cast<int>(std::floor(piston_win.first + predicted)) - reach;
+      const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + reach + 1;
+      return StoredProfile{normalise(sampler.Sample(f.gray, r0, r1)),
+                           static_cast<double>(std::max(0, r0))};
+    };
+    StoredProfile sp = sample(search);
     // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
     // strong edges cannot capture it) and, unless that fits as well as usual, a search around
-    // the prediction (recovers from sudden starts); the one whose rows fit better wins.
-    auto misfit = [](const Registration& r) {
-      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-    };
+    // the prediction (recovers from sudden starts); the one whose rows fit better wins, by the
+    // truncated cost (a shift a row or more off makes outliers of the faces' rows and fits the
+    // rest as well).
+    auto misfit = [](const Registration& r) { return r.truncated_rms; };
     std::optional<Registration> reg, direct_reg;
     if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
@@ -391,6 +400,24 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     if (!reg) {
       auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
                                  sp.origin, predicted, opt.registration);
+      // The best correlation far below the typical frame's: the piston is outside the search
+      // (a wrong shift by two rows decorrelates a sharp-faced profile by ~0.3, noise by ~0.01).
+      const double decorrelation = search_reg ? 1 - search_reg->correlation : 2.0;
+      if (searched >= 1 && decorrelation > std::max(0.05, 4 * typical_decorrelation)) {
+        StoredProfile wide = sample(wide_search + 2);
+        RegistrationParams p = opt.registration;
+        p.search_radius = wide_search;
+        auto wide_reg = Register(piston_ref, piston_win.first, piston_win.last, wide.values,
+                                 wide.origin, predicted, p);
+        if (wide_reg && (!search_reg || wide_reg->correlation > search_reg->correlation)) {
+          search_reg = wide_reg;
+          sp = std::move(wide);
+        }
+      } else if (search_reg) {
+        typical_decorrelation =
+            searched == 0 ? decorrelation : 0.8 * typical_decorrelation + 0.2 * decorrelation;
+        ++searched;
+      }
       reg = search_reg;
       if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
         reg = direct_reg;
@@ -520,9 +547,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
                          double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
-    auto misfit = [](const Registration& r) {
-      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-    };
+    auto misfit = [](const Registration& r) { return r.truncated_rms; };
     const int n = static_cast<int>(regs.size());
     for (int i = 0; i < n; ++i) {
       if (!regs[static_cast<std::size_t>(i)]) continue;
@@ -558,8 +583,12 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       if (std::abs(cur->shift - pred) < threshold) continue;
       p.blur_rows = blur[static_cast<std::size_t>(i)];
       auto again = Register(ref, w.first, w.last, prof.values, prof.origin, pred, p);
+      // A frame whose rows all fit is replaced only by a better fit (at a sudden start or stop
+      // the quadratic is wrong, and a shift a row off only makes outliers of the faces); behind
+      // an occluder the cost is the occluder's, and one nearer the trajectory is trusted.
+      const double allowance = cur->inlier_fraction < 0.95 ? misfit_allowance : 1.0;
       if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
-          misfit(*again) < misfit_allowance * misfit(*cur))
+          misfit(*again) < allowance * misfit(*cur))
         cur = again;
     }
   };

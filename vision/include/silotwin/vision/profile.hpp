@@ -10,6 +10,7 @@
 // Tukey reweighting drops rows hidden by a clamp, reflections or clinging grains.
 #pragma once
 
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -104,6 +105,11 @@ struct Registration {
   double shift_sigma = 0;   // standard error of d from the residuals
   double residual_rms = 0;  // of the inlier rows, intensity units
   double inlier_fraction = 0;
+  // RMS over all rows with each outlier counted at the Tukey cutoff (the truncated-quadratic
+  // cost): unlike residual_rms it does not improve when a wrong shift turns the sharp faces'
+  // rows into outliers, so it ranks two registrations of one frame.
+  double truncated_rms = 0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();  // best of the search, if any
   int iterations = 0;
 };
 
