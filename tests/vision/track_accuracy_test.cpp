@@ -4,6 +4,7 @@
 // See kCases for the bounds and what is measured.
 #include <cstdlib>
 #include <functional>
+#include <iostream>
 
 #include <gtest/gtest.h>
 
@@ -48,6 +49,7 @@ class TrackEffect : public ::testing::TestWithParam<Case> {};
 TEST_P(TrackEffect, PistonRowAndFlowRateMatchTheTruth) {
   const Case& c = GetParam();
   const Accuracy a = RunCase(c);
+  std::cout << c.name << ": " << Describe(a) << "\n";
   SCOPED_TRACE(Describe(a));
   EXPECT_LE(a.rms_px, c.rms_bound_px) << c.name << ": worst frame " << a.worst_frame;
   EXPECT_LE(a.max_px, c.max_bound_px) << c.name << ": frame " << a.worst_frame;
@@ -87,6 +89,79 @@ const Case kCases[] = {
 };
 
 INSTANTIATE_TEST_SUITE_P(Effects, TrackEffect, ::testing::ValuesIn(kCases),
+                         [](const auto& param_info) { return std::string(param_info.param.name); });
+
+// A fast forced discharge like data_samples/forced (the piston 82 rows tall, an overweight on
+// it): at rest for 10 frames, then moving 8 rows per frame at once (the plug opens within a
+// frame), accelerating to 12 rows per frame, and stopping dead after 27 frames. The constant-
+// velocity prediction misses the start by 8 rows and the stop by 12, and there are only 27
+// moving frames to super-resolve the reference from.
+Trajectory FastForcedDischarge(const Experiment& e, double mm_per_px, double fps) {
+  const double v0 = 8 * mm_per_px * fps, v1 = 12 * mm_per_px * fps;  // mm/s
+  const double h0 = e.silo.fill_height_mm.value(), h_end = 30.0;
+  // h = h0 - v0 t - a t^2 / 2 with v reaching v1 where h reaches h_end
+  const double duration = 2 * (h0 - h_end) / (v0 + v1), a = (v1 - v0) / duration;
+  std::vector<double> t, h;
+  for (int k = 0; k <= 100; ++k) {
+    const double tk = duration * k / 100;
+    t.push_back(tk);
+    h.push_back(h0 - v0 * tk - 0.5 * a * tk * tk);
+  }
+  t.push_back(duration + 1e-3);  // stops within a millisecond
+  h.push_back(h_end);
+  return Trajectory::FromSamples(t, h);
+}
+
+struct ForcedCase {
+  const char* name;
+  std::function<void(RenderSettings&)> effect;
+  double rms_bound_px;
+};
+
+class FastForced : public ::testing::TestWithParam<ForcedCase> {};
+
+TEST_P(FastForced, SuddenStartAndStopAreTrackedAndQFollowsTheAcceleration) {
+  const ForcedCase& c = GetParam();
+  const Experiment e = testing::TestExperiment(true, 130.0);  // the 130 g overweight
+  RenderSettings s = testing::SmallCamera();
+  s.codec = Codec::kH264;
+  c.effect(s);
+  const auto dir = testing::ScratchDir(c.name);
+  const auto video = dir / (std::string(c.name) + ".mp4");
+  const silotwin::Run truth = RenderVideo(e, FastForcedDischarge(e, 0.45, 25.0), s, video);
+  const TrackResult tr = TrackVideo(video, e);
+  const silotwin::Run run = MakeMeasurementRun(tr, e, c.name);
+  if (std::getenv("SILOTWIN_VISION_DUMP")) {
+    WriteCsv(std::string(c.name) + "_measured.csv", run);
+    WriteCsv(std::string(c.name) + "_truth.csv", truth);
+  }
+  std::filesystem::remove_all(dir);
+  const Accuracy a = Compare(run, truth);
+  std::cout << c.name << ": " << Describe(a) << "\n";
+  SCOPED_TRACE(Describe(a));
+  // issue 7's bars: 0.06 px with noise + H.264 only, 0.1 px under the other effects
+  EXPECT_LE(a.rms_px, c.rms_bound_px) << "worst frame " << a.worst_frame;
+  // no frame lost: a whole row off at the start or the stop would be 1 px
+  EXPECT_LE(a.max_px, 0.25) << "frame " << a.worst_frame;
+  // Q within 1 % RMS where the flow is steady (the derivative's window clear of both
+  // transients); the window may leave only a few such frames in 27
+  EXPECT_GE(a.steady_frames, 5);
+  EXPECT_LE(a.q_rel_rms, 0.01);
+}
+
+const ForcedCase kForcedCases[] = {
+    // measured: 0.032 px RMS, max 0.11 px; Q 0.18 % RMS over 16 steady frames
+    {"forced_noise_h264", [](RenderSettings& s) { s.noise_sigma = 8; }, 0.06},
+    // the sample's effects (data_samples/make_samples.sh), the roll not in the experiment file:
+    // 0.047 px RMS, max 0.096 px; Q 0.33 %
+    {"forced_sample_effects",
+     [](RenderSettings& s) {
+       s.noise_sigma = 4, s.flicker = 0.03, s.roll_deg = 0.6, s.streaks = 2, s.seed = 2;
+     },
+     0.1},
+};
+
+INSTANTIATE_TEST_SUITE_P(Effects, FastForced, ::testing::ValuesIn(kForcedCases),
                          [](const auto& param_info) { return std::string(param_info.param.name); });
 
 // Without [camera] mm_per_px and base_y_px: the scale from the tube and the piston, h = 0 at the

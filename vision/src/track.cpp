@@ -504,8 +504,10 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   double bottom_in_ref = faces.bottom, top_in_ref = faces.top;
   double bottom_sigma = faces.bottom_sigma, top_sigma = faces.top_sigma;
   // Knots of the super-resolved reference: a quarter row (an eighth fits the noise, not the
-  // profile).
+  // profile); half a row where a short video (a fast forced discharge: ~30 moving frames) leaves
+  // quarter-row phases unsampled.
   constexpr double kSpacing = 0.25;
+  double spacing = kSpacing;
   // Motion blur of each frame (rows): exposure x the piston's speed in rows per frame, from the
   // current shifts; the exposure (fraction of the frame period) is fitted below.
   std::vector<double> piston_blur(piston_profiles.size(), 0.0);
@@ -634,8 +636,13 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   bool refined = false;
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
     update_blur(exposure);
-    auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
+    auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, spacing,
                                   &ref_samples, &ref_origin, &piston_blur);
+    if (!stacked && pass == 0) {
+      spacing = 2 * kSpacing;
+      stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, spacing,
+                               &ref_samples, &ref_origin, &piston_blur);
+    }
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
     refined = true;
@@ -655,8 +662,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     auto face = [&](double at, double& sigma) {
       const double pos = FitBlurredEdge(piston_ref, at);
       // plateau noise of the stacked reference over the edge's slope (contrast per row)
-      const int c = static_cast<int>(std::lround((at - ref_origin) / kSpacing));
-      const int w = static_cast<int>(2.0 / kSpacing);
+      const int c = static_cast<int>(std::lround((at - ref_origin) / spacing));
+      const int w = static_cast<int>(2.0 / spacing);
       const double noise = ProfileNoise(ref_samples, c + w, c + 3 * w);
       const auto lo = static_cast<std::size_t>(std::max(0, c - w));
       const auto hi =
