@@ -370,11 +370,14 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
       best_offset = (sy - best_gain * sx) / m;
       if (round == 1) break;
-      std::sort(xy.begin(), xy.end(), [&](const auto& a, const auto& b) {
-        return std::abs(a.second - best_gain * a.first - best_offset) <
-               std::abs(b.second - best_gain * b.first - best_offset);
-      });
-      xy.resize(std::max<std::size_t>(6, xy.size() * 7 / 10));
+      // the best-fitting 70 % (which, not in what order)
+      const std::size_t keep = std::max<std::size_t>(6, xy.size() * 7 / 10);
+      std::nth_element(xy.begin(), xy.begin() + static_cast<long>(keep - 1), xy.end(),
+                       [&](const auto& a, const auto& b) {
+                         return std::abs(a.second - best_gain * a.first - best_offset) <
+                                std::abs(b.second - best_gain * b.first - best_offset);
+                       });
+      xy.resize(keep);
     }
   }
 
