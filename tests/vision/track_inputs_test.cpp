@@ -1,6 +1,7 @@
 // Inputs the tracker must survive: empty, corrupt, truncated, one-frame and wrong-geometry videos,
 // and image sequences (16-bit PNG).
 #include <fstream>
+#include <sstream>
 
 #include <gtest/gtest.h>
 
@@ -128,6 +129,38 @@ TEST(TrackSample, InfersTheUnforcedSamplesCameraFromTheImage) {
   EXPECT_NEAR(cal.base_y_px, 440.0, 0.5);
   RecordProperty("mm_per_px", std::to_string(cal.mm_per_px));
   RecordProperty("base_y_px", std::to_string(cal.base_y_px));
+}
+
+// The forced sample (data_samples/forced: ~10 px per frame, a start within one frame, a dead
+// stop, 18 moving frames; noise, flicker, an unstated 0.6 deg roll, streaks, H.264) against its
+// exact truth: 0.061 and 0.13 px RMS, 0.12 and 0.23 px max (2.28 and 0.98 px RMS, 6.3 px max
+// before the wide search and the truncated cost). 0.2 / 0.4 px: no frame a row off.
+TEST(TrackSample, FollowsTheForcedSamplesFastDischarge) {
+  const std::filesystem::path dir =
+      std::filesystem::path(SILOTWIN_SOURCE_DIR) / "data_samples" / "forced";
+  const Experiment e = LoadExperiment(dir / "experiment.toml");
+  for (int n : {1, 2}) {
+    const TrackResult tr = TrackVideo(dir / fmt::format("video_{}.mp4", n), e);
+    std::ifstream truth(dir / fmt::format("truth_{}.csv", n));
+    std::string line;
+    std::getline(truth, line);
+    ASSERT_EQ(line.rfind("frame,t_s,h_mm,piston_y_px,", 0), 0u) << line;
+    double s2 = 0, worst = 0;
+    std::size_t i = 0;
+    for (; std::getline(truth, line) && i < tr.frames.size(); ++i) {
+      std::stringstream cells(line);
+      std::string cell;
+      for (int c = 0; c < 4; ++c) std::getline(cells, cell, ',');
+      const double err = tr.frames[i].piston_y_px - std::stod(cell);
+      s2 += err * err;
+      worst = std::max(worst, std::abs(err));
+    }
+    ASSERT_EQ(i, 37u);
+    const double rms = std::sqrt(s2 / static_cast<double>(i));
+    EXPECT_LE(rms, 0.2) << "video " << n;
+    EXPECT_LE(worst, 0.4) << "video " << n;
+    RecordProperty(fmt::format("video_{}_rms_px", n), std::to_string(rms));
+  }
 }
 
 }  // namespace

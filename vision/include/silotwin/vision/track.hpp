@@ -9,15 +9,21 @@
 //    disagreement, and h = 0 is the base edge.
 // 2. Tracking: each frame's axial profile over the piston window (both faces and the body between)
 //    is registered to the reference (shift, gain, offset; robust), starting from a
-//    constant-velocity prediction. The base is registered the same way, so rig shake does not enter
-//    h.
-// 3. Refinement: a super-resolved reference (a least-squares B-spline with quarter-row knots) is
+//    constant-velocity prediction. Where the best correlation of that search is far below the
+//    typical frame's (a forced discharge starting or stopping within a frame), the search widens
+//    to half the window. Candidates are ranked by the truncated cost (outlier rows counted at
+//    the cutoff), which a shift that only makes outliers of the sharp faces cannot improve. The
+//    base is registered the same way, so rig shake does not enter h.
+// 3. Refinement: a super-resolved reference (a least-squares B-spline with quarter-row knots, or
+//    half-row ones where a short video leaves quarter-row phases unsampled) is
 //    fitted to every frame's rows at their registered positions, and every stored profile is
 //    registered again (no decoding), alternately: this removes the reference's noise and the
 //    interpolation bias of a pixel-sampled reference. Frames far from a robust quadratic through
 //    their neighbours are registered again from it. The faces are located on the final
 //    reference by a blurred-step fit (FitBlurredEdge), which defocus and texture do not shift.
-// Decoding runs in its own thread, so on two cores the tracker keeps up with the decoder.
+// Decoding runs in its own thread. The per-frame work is ~0.2 ms at 1280x1024; what the tracker
+// adds to decoding is mostly the refinement after the last frame: 0.6-0.9 ms of CPU per frame of
+// a 110-frame video in all (bench/README.md; motion blur is modelled by exact box means).
 #pragma once
 
 #include <filesystem>
