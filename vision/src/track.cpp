@@ -160,6 +160,17 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
   return fit;
 }
 
+// body(i) for every i < n, the upper half on a second thread; body may touch only item i.
+template <typename Body>
+void InParallel(std::size_t n, const Body& body) {
+  const std::size_t half = n / 2;
+  std::thread helper([&] {
+    for (std::size_t i = half; i < n; ++i) body(i);
+  });
+  for (std::size_t i = 0; i < half; ++i) body(i);
+  helper.join();
+}
+
 // Bounded queue between the decoding thread and the tracker.
 class FrameQueue {
  public:
@@ -529,13 +540,14 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                         std::vector<std::optional<Registration>>& regs,
                         const std::vector<double>& blur) {
-    RegistrationParams p = opt.registration;
-    p.search_radius = 0;  // from the previous pass's shift
-    for (std::size_t i = 0; i < ps.size(); ++i)
-      if (regs[i]) {
-        p.blur_rows = blur[i];
-        regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
-      }
+    // Each frame on its own (no decoding is left to share the cores with): on two threads.
+    InParallel(ps.size(), [&](std::size_t i) {
+      if (!regs[i]) return;
+      RegistrationParams p = opt.registration;
+      p.search_radius = 0;  // from the previous pass's shift
+      p.blur_rows = blur[i];
+      regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
+    });
   };
   // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
   // minimum at a sudden start or behind an occluder) is registered again from that prediction.
