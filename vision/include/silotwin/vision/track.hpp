@@ -22,8 +22,9 @@
 //    their neighbours are registered again from it. The faces are located on the final
 //    reference by a blurred-step fit (FitBlurredEdge), which defocus and texture do not shift.
 // Decoding runs in its own thread. The per-frame work is ~0.2 ms at 1280x1024; what the tracker
-// adds to decoding is mostly the refinement after the last frame: 0.6-0.9 ms of CPU per frame of
-// a 110-frame video in all (bench/README.md; motion blur is modelled by exact box means).
+// adds to decoding is mostly the refinement after the last frame (its re-registrations on two
+// threads): 0.6-0.9 ms of CPU per frame of a 110-frame video in all (bench/README.md; motion blur
+// is modelled by exact box means).
 #pragma once
 
 #include <filesystem>
