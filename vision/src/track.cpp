@@ -160,6 +160,10 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
   return fit;
 }
 
+// How badly two registrations of one frame fit, to rank them: the truncated cost, since a shift
+// a row or more off makes outliers of the sharp faces' rows and fits the rest as well.
+double Misfit(const Registration& r) { return r.truncated_rms; }
+
 // body(i) for every i < n, the upper half on a second thread; body may touch only item i.
 template <typename Body>
 void InParallel(std::size_t n, const Body& body) {
@@ -392,10 +396,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     StoredProfile sp = sample(search);
     // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
     // strong edges cannot capture it) and, unless that fits as well as usual, a search around
-    // the prediction (recovers from sudden starts); the one whose rows fit better wins, by the
-    // truncated cost (a shift a row or more off makes outliers of the faces' rows and fits the
-    // rest as well).
-    auto misfit = [](const Registration& r) { return r.truncated_rms; };
+    // the prediction (recovers from sudden starts); the one whose rows fit better wins (Misfit).
     std::optional<Registration> reg, direct_reg;
     if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
@@ -430,7 +431,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
         ++searched;
       }
       reg = search_reg;
-      if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
+      if (direct_reg && (!search_reg || Misfit(*direct_reg) < Misfit(*search_reg)))
         reg = direct_reg;
     }
     StoredProfile bp;
@@ -561,7 +562,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
                          double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
-    auto misfit = [](const Registration& r) { return r.truncated_rms; };
     const int n = static_cast<int>(regs.size());
     for (int i = 0; i < n; ++i) {
       if (!regs[static_cast<std::size_t>(i)]) continue;
@@ -602,7 +602,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       // an occluder the cost is the occluder's, and one nearer the trajectory is trusted.
       const double allowance = cur->inlier_fraction < 0.95 ? misfit_allowance : 1.0;
       if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
-          misfit(*again) < allowance * misfit(*cur))
+          Misfit(*again) < allowance * Misfit(*cur))
         cur = again;
     }
   };
