@@ -160,6 +160,21 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
   return fit;
 }
 
+// How badly two registrations of one frame fit, to rank them: the truncated cost, since a shift
+// a row or more off makes outliers of the sharp faces' rows and fits the rest as well.
+double Misfit(const Registration& r) { return r.truncated_rms; }
+
+// body(i) for every i < n, the upper half on a second thread; body may touch only item i.
+template <typename Body>
+void InParallel(std::size_t n, const Body& body) {
+  const std::size_t half = n / 2;
+  std::thread helper([&] {
+    for (std::size_t i = half; i < n; ++i) body(i);
+  });
+  for (std::size_t i = 0; i < half; ++i) body(i);
+  helper.join();
+}
+
 // Bounded queue between the decoding thread and the tracker.
 class FrameQueue {
  public:
@@ -363,19 +378,25 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   std::vector<std::optional<Registration>> piston_regs, base_regs;
   std::vector<TrackedFrame> frames;
   double last_shift = 0, prev_shift = 0, prev_velocity = 0, typical_residual = 1e-3;
-  int good = 0;
+  // 1 - the search's best correlation on a typical frame (the noise's share of the profile)
+  double typical_decorrelation = 0;
+  int good = 0, searched = 0;
+  // A wide search (half the window) where the prediction fails: a sudden start from rest or a
+  // sudden stop (a forced discharge moves ~10 rows per frame and starts within one frame).
+  const int wide_search =
+      std::max(search, static_cast<int>(0.5 * (piston_win.last - piston_win.first)));
   auto track_frame = [&](const Frame& f) {
     const double predicted = good >= 2 ? 2 * last_shift - prev_shift : last_shift;
-    const int r0 = static_cast<int>(std::floor(piston_win.first + predicted)) - search;
-    const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + search + 1;
-    StoredProfile sp{normalise(sampler.Sample(f.gray, r0, r1)),
-                     static_cast<double>(std::max(0, r0))};
+    auto sample = [&](int reach) {
+      const int r0 = static_cast<int>(std::floor(piston_win.first + predicted)) - reach;
+      const int r1 = static_cast<int>(std::ceil(piston_win.last + predicted)) + reach + 1;
+      return StoredProfile{normalise(sampler.Sample(f.gray, r0, r1)),
+                           static_cast<double>(std::max(0, r0))};
+    };
+    StoredProfile sp = sample(search);
     // Two candidates: Gauss-Newton straight from the constant-velocity prediction (an occluder's
     // strong edges cannot capture it) and, unless that fits as well as usual, a search around
-    // the prediction (recovers from sudden starts); the one whose rows fit better wins.
-    auto misfit = [](const Registration& r) {
-      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-    };
+    // the prediction (recovers from sudden starts); the one whose rows fit better wins (Misfit).
     std::optional<Registration> reg, direct_reg;
     if (good >= 3 && opt.direct_refinement) {
       RegistrationParams direct = opt.registration;
@@ -391,8 +412,26 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     if (!reg) {
       auto search_reg = Register(piston_ref, piston_win.first, piston_win.last, sp.values,
                                  sp.origin, predicted, opt.registration);
+      // The best correlation far below the typical frame's: the piston is outside the search
+      // (a wrong shift by two rows decorrelates a sharp-faced profile by ~0.3, noise by ~0.01).
+      const double decorrelation = search_reg ? 1 - search_reg->correlation : 2.0;
+      if (searched >= 1 && decorrelation > std::max(0.05, 4 * typical_decorrelation)) {
+        StoredProfile wide = sample(wide_search + 2);
+        RegistrationParams p = opt.registration;
+        p.search_radius = wide_search;
+        auto wide_reg = Register(piston_ref, piston_win.first, piston_win.last, wide.values,
+                                 wide.origin, predicted, p);
+        if (wide_reg && (!search_reg || wide_reg->correlation > search_reg->correlation)) {
+          search_reg = wide_reg;
+          sp = std::move(wide);
+        }
+      } else if (search_reg) {
+        typical_decorrelation =
+            searched == 0 ? decorrelation : 0.8 * typical_decorrelation + 0.2 * decorrelation;
+        ++searched;
+      }
       reg = search_reg;
-      if (direct_reg && (!search_reg || misfit(*direct_reg) < misfit(*search_reg)))
+      if (direct_reg && (!search_reg || Misfit(*direct_reg) < Misfit(*search_reg)))
         reg = direct_reg;
     }
     StoredProfile bp;
@@ -423,10 +462,17 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     base_regs.push_back(breg);
   };
 
+  result.setup_seconds = Seconds(Clock::now() - wall_start);
+  double frame_work_seconds = 0;
+  auto track_timed = [&](const Frame& f) {
+    const auto t0 = Clock::now();
+    track_frame(f);
+    frame_work_seconds += Seconds(Clock::now() - t0);
+  };
   Progress progress("track " + video.filename().string(),
                     static_cast<std::size_t>(std::max(0, source->announced_frames())));
   double decode_seconds = 0;
-  track_frame(first);
+  track_timed(first);
   const int limit = opt.max_frames > 0 ? opt.max_frames : std::numeric_limits<int>::max();
   if (opt.pipelined) {
     FrameQueue queue;
@@ -444,7 +490,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     });
     Frame f;
     while (queue.Pop(f)) {
-      track_frame(f);
+      track_timed(f);
       progress.update(static_cast<double>(frames.size()));
     }
     decoder.join();
@@ -454,7 +500,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       const auto t0 = Clock::now();
       if (!source->Read(f)) break;
       decode_seconds += Seconds(Clock::now() - t0);
-      track_frame(f);
+      track_timed(f);
       progress.update(static_cast<double>(frames.size()));
     }
   }
@@ -462,14 +508,18 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   result.timestamps_from = source->timestamps_from();
   result.decode_seconds = decode_seconds;
 
+  result.frame_work_seconds = frame_work_seconds;
+  const auto refine_start = Clock::now();
   // ---- refinement: super-resolved references, registration again ----
   std::vector<double> ref_samples;
   double ref_origin = 0;
   double bottom_in_ref = faces.bottom, top_in_ref = faces.top;
   double bottom_sigma = faces.bottom_sigma, top_sigma = faces.top_sigma;
   // Knots of the super-resolved reference: a quarter row (an eighth fits the noise, not the
-  // profile).
+  // profile); half a row where a short video (a fast forced discharge: ~30 moving frames) leaves
+  // quarter-row phases unsampled.
   constexpr double kSpacing = 0.25;
+  double spacing = kSpacing;
   // Motion blur of each frame (rows): exposure x the piston's speed in rows per frame, from the
   // current shifts; the exposure (fraction of the frame period) is fitted below.
   std::vector<double> piston_blur(piston_profiles.size(), 0.0);
@@ -491,13 +541,14 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   auto reregister = [&](const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,
                         std::vector<std::optional<Registration>>& regs,
                         const std::vector<double>& blur) {
-    RegistrationParams p = opt.registration;
-    p.search_radius = 0;  // from the previous pass's shift
-    for (std::size_t i = 0; i < ps.size(); ++i)
-      if (regs[i]) {
-        p.blur_rows = blur[i];
-        regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
-      }
+    // Each frame on its own (no decoding is left to share the cores with): on two threads.
+    InParallel(ps.size(), [&](std::size_t i) {
+      if (!regs[i]) return;
+      RegistrationParams p = opt.registration;
+      p.search_radius = 0;  // from the previous pass's shift
+      p.blur_rows = blur[i];
+      regs[i] = Register(ref, w.first, w.last, ps[i].values, ps[i].origin, regs[i]->shift, p);
+    });
   };
   // Temporal consistency: a frame far from the quadratic through its four neighbours (a wrong
   // minimum at a sudden start or behind an occluder) is registered again from that prediction.
@@ -511,9 +562,6 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
                          double misfit_allowance, double below_quality) {
     RegistrationParams p = opt.registration;
     p.search_radius = 0;
-    auto misfit = [](const Registration& r) {
-      return r.residual_rms / std::max(r.inlier_fraction, 0.1);
-    };
     const int n = static_cast<int>(regs.size());
     for (int i = 0; i < n; ++i) {
       if (!regs[static_cast<std::size_t>(i)]) continue;
@@ -549,8 +597,12 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
       if (std::abs(cur->shift - pred) < threshold) continue;
       p.blur_rows = blur[static_cast<std::size_t>(i)];
       auto again = Register(ref, w.first, w.last, prof.values, prof.origin, pred, p);
+      // A frame whose rows all fit is replaced only by a better fit (at a sudden start or stop
+      // the quadratic is wrong, and a shift a row off only makes outliers of the faces); behind
+      // an occluder the cost is the occluder's, and one nearer the trajectory is trusted.
+      const double allowance = cur->inlier_fraction < 0.95 ? misfit_allowance : 1.0;
       if (again && std::abs(again->shift - pred) < std::abs(cur->shift - pred) &&
-          misfit(*again) < misfit_allowance * misfit(*cur))
+          Misfit(*again) < allowance * Misfit(*cur))
         cur = again;
     }
   };
@@ -596,8 +648,13 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
   bool refined = false;
   for (int pass = 0; pass < opt.refine_passes; ++pass) {
     update_blur(exposure);
-    auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, kSpacing,
+    auto stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, spacing,
                                   &ref_samples, &ref_origin, &piston_blur);
+    if (!stacked && pass == 0) {
+      spacing = 2 * kSpacing;
+      stacked = StackReference(piston_profiles, piston_regs, piston_ref, piston_win, spacing,
+                               &ref_samples, &ref_origin, &piston_blur);
+    }
     if (!stacked) break;  // the piston never moved across enough sub-pixel phases
     piston_ref = *stacked;
     refined = true;
@@ -617,8 +674,8 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     auto face = [&](double at, double& sigma) {
       const double pos = FitBlurredEdge(piston_ref, at);
       // plateau noise of the stacked reference over the edge's slope (contrast per row)
-      const int c = static_cast<int>(std::lround((at - ref_origin) / kSpacing));
-      const int w = static_cast<int>(2.0 / kSpacing);
+      const int c = static_cast<int>(std::lround((at - ref_origin) / spacing));
+      const int w = static_cast<int>(2.0 / spacing);
       const double noise = ProfileNoise(ref_samples, c + w, c + 3 * w);
       const auto lo = static_cast<std::size_t>(std::max(0, c - w));
       const auto hi =
@@ -631,6 +688,7 @@ TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
     if (std::isfinite(b) && std::isfinite(t)) bottom_in_ref = b, top_in_ref = t;
   }
 
+  result.refine_seconds = Seconds(Clock::now() - refine_start);
   // ---- calibration ----
   const double face_sep = bottom_in_ref - top_in_ref;
   cal.scale_from_piston = e.piston.height_mm / face_sep;
