@@ -7,7 +7,6 @@
 # e.g. bench/calibration/twin_sensitivity.sh build /tmp/scan data_samples/scenes/calib_forced.toml \
 #        "3.5 10.5" "1 2" "0.3:70e6 0.5:70e6 0.7:70e6 0.5:23.3e6 0.5:210e6"
 set -euo pipefail
-here="$(cd "$(dirname "$0")/../.." && pwd)"
 build="$1" work="$2" scene="$3" overweights="$4" seeds="$5" points="$6"
 h_low="${7:-6}" h_high="${8:-14}"
 silotwin="$build/bin/silotwin"
