@@ -7,4 +7,5 @@ target_sources(silotwin PRIVATE check.cpp simulate.cpp calibrate.cpp fit.cpp rep
 target_link_libraries(silotwin PRIVATE silotwin_twin silotwin_calibration silotwin_calibration_twin
                       silotwin_report nlohmann_json::nlohmann_json)
 target_sources(silotwin PRIVATE track.cpp render.cpp)
+target_sources(silotwin PRIVATE calibrate_camera.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_vision)

@@ -17,5 +17,6 @@ CommandRunner SetupSimulate(CLI::App& cmd);
 CommandRunner SetupReport(CLI::App& cmd);
 CommandRunner SetupTrack(CLI::App& cmd);
 CommandRunner SetupRender(CLI::App& cmd);
+CommandRunner SetupCalibrateCamera(CLI::App& cmd);
 
 }  // namespace silotwin::cli

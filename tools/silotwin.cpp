@@ -40,6 +40,8 @@ const Subcommand kSubcommands[] = {
      silotwin::cli::SetupReport},
     {"render", "render synthetic experiment videos with exact ground truth",
      silotwin::cli::SetupRender},
+    {"calibrate-camera", "fit camera roll, radial distortion and scale to checkerboard views",
+     silotwin::cli::SetupCalibrateCamera},
 };
 
 }  // namespace

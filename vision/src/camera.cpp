@@ -6,8 +6,8 @@ namespace silotwin::vision {
 
 CameraGeometry::CameraGeometry(cv::Size image_size, double roll_deg, double k1)
     : size_(image_size),
-      centre_(0.5 * (image_size.width - 1), 0.5 * (image_size.height - 1)),
-      half_diagonal_(0.5 * std::hypot(image_size.width, image_size.height)),
+      centre_(ImageCentre(image_size)),
+      half_diagonal_(HalfDiagonal(image_size)),
       roll_rad_(roll_deg * kPi / 180.0),
       cos_(std::cos(roll_rad_)),
       sin_(std::sin(roll_rad_)),
@@ -17,9 +17,9 @@ CameraGeometry::CameraGeometry(cv::Size image_size, double roll_deg, double k1)
 
 cv::Point2d CameraGeometry::ToImage(cv::Point2d ideal) const {
   const cv::Point2d p = ideal - centre_;
-  const cv::Point2d r{cos_ * p.x - sin_ * p.y, sin_ * p.x + cos_ * p.y};
-  const double rho2 = (r.x * r.x + r.y * r.y) / (half_diagonal_ * half_diagonal_);
-  return centre_ + r * (1.0 + k1_ * rho2);
+  cv::Point2d d;
+  RollAndDistort(p.x, p.y, cos_, sin_, k1_, half_diagonal_, d.x, d.y);
+  return centre_ + d;
 }
 
 cv::Point2d CameraGeometry::ToIdeal(cv::Point2d image) const {

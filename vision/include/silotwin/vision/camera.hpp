@@ -6,11 +6,28 @@
 // Tracked points are corrected through this model; whole frames never are.
 #pragma once
 
+#include <cmath>
+
 #include <opencv2/core/types.hpp>
 
 #include "silotwin/core/experiment.hpp"
 
 namespace silotwin::vision {
+
+// The forward model on coordinates relative to the image centre: roll, then radial distortion with
+// r in units of the half-diagonal. One template for CameraGeometry and the checkerboard fit
+// (camera_calibration.cpp), so that a fitted roll and k1 mean exactly what the tracker applies.
+template <typename T>
+void RollAndDistort(const T& x, const T& y, const T& cos_roll, const T& sin_roll, const T& k1,
+                    double half_diagonal, T& x_image, T& y_image) {
+  const T xr = cos_roll * x - sin_roll * y, yr = sin_roll * x + cos_roll * y;
+  const T rho2 = (xr * xr + yr * yr) / (half_diagonal * half_diagonal);
+  const T factor = T(1.0) + k1 * rho2;
+  x_image = xr * factor;
+  y_image = yr * factor;
+}
+inline cv::Point2d ImageCentre(cv::Size s) { return {0.5 * (s.width - 1), 0.5 * (s.height - 1)}; }
+inline double HalfDiagonal(cv::Size s) { return 0.5 * std::hypot(s.width, s.height); }
 
 class CameraGeometry {
  public:

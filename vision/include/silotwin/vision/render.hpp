@@ -19,6 +19,7 @@
 
 #include "silotwin/core/experiment.hpp"
 #include "silotwin/core/timeseries.hpp"
+#include "silotwin/vision/camera_calibration.hpp"
 
 namespace silotwin::vision {
 
@@ -75,5 +76,28 @@ struct RenderSettings {
 // numbers hold the camera used (mm_per_px, base_y_px, axis_x_px, roll_deg, k1, fps).
 Run RenderVideo(const Experiment& e, const Trajectory& h, const RenderSettings& settings,
                 const std::filesystem::path& out);
+
+// A checkerboard in the tube's plane (camera_calibration.hpp's test bench): black and white
+// squares with a white margin of one square on a mid-gray background, its rows level in the ideal
+// image, seen through the camera model (roll, k1). Each recorded pixel's footprint (its corners
+// mapped to the ideal image) is clipped exactly against the squares, so the integral is exact up
+// to the footprint's edge curvature (below 1e-5 px for |k1| <= 0.1). Then blur, noise, 8 bits.
+struct CheckerboardSettings {
+  cv::Size size{640, 512};
+  BoardSpec board{{9, 6}, 5.0};
+  double mm_per_px = 0.45;
+  cv::Point2d origin_px{200, 150};  // ideal-image position of inner corner (0, 0), the top left
+  double roll_deg = 0, k1 = 0;
+  double noise_sigma = 0;    // gray levels of 255
+  double blur_sigma_px = 0;  // Gaussian PSF
+  unsigned seed = 1;
+};
+
+struct RenderedBoard {
+  cv::Mat image;                     // CV_8UC1
+  std::vector<cv::Point2d> corners;  // true inner corners in the recorded image, canonical order
+};
+
+RenderedBoard RenderCheckerboard(const CheckerboardSettings& settings);
 
 }  // namespace silotwin::vision
