@@ -287,10 +287,12 @@ TEST(CameraCalibrationRoundTrip, TrackingWithTheCalibratedKeysMeetsTheBar) {
   const Truth truth{1.5, -0.03, kScale};
   const CameraCalibration cal =
       CalibrateCamera(FindAll(FivePlacements(truth.roll_deg, truth.k1, 2.0, 9)), kBoard);
-  const Experiment calibrated = testing::TestExperiment(
-      false, 0.0,
-      fmt::format("mm_per_px = {}\nbase_y_px = 490.0\nroll_deg = {}\nk1 = {}\n", cal.mm_per_px,
-                  cal.roll_deg, cal.k1));
+  auto experiment = [&](double roll_deg) {
+    return testing::TestExperiment(
+        false, 0.0,
+        fmt::format("mm_per_px = {}\nbase_y_px = 490.0\nroll_deg = {}\nk1 = {}\n", cal.mm_per_px,
+                    roll_deg, cal.k1));
+  };
   RenderSettings s = testing::SmallCamera();
   s.roll_deg = truth.roll_deg;
   s.k1 = truth.k1;
@@ -298,13 +300,19 @@ TEST(CameraCalibrationRoundTrip, TrackingWithTheCalibratedKeysMeetsTheBar) {
   const auto video = dir / "rolled.mkv";
   const Experiment e = testing::TestExperiment(true);
   const silotwin::Run rendered = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, video);
-  const silotwin::Run run = MakeMeasurementRun(TrackVideo(video, calibrated), calibrated, "rolled");
-  std::filesystem::remove_all(dir);
-  const testing::Accuracy a = testing::Compare(run, rendered);
+  auto track = [&](const Experiment& with) {
+    return testing::Compare(MakeMeasurementRun(TrackVideo(video, with), with, "rolled"), rendered);
+  };
+  const testing::Accuracy a = track(experiment(cal.roll_deg));
   SCOPED_TRACE(testing::Describe(a));
-  std::printf("%s\n", testing::Describe(a).c_str());
-  EXPECT_LE(a.rms_px, 0.1);
-  EXPECT_LE(a.h_max_mm, 0.15);
+  RecordProperty("rms_px", std::to_string(a.rms_px));
+  EXPECT_LE(a.rms_px, 0.1);  // measured 0.015 px
+  EXPECT_LE(a.h_max_mm, 0.1);
+  // The control: the same keys with the roll's sign flipped miss the bar (measured 0.16 px), so
+  // the test does tell the conventions apart.
+  const testing::Accuracy flipped = track(experiment(-cal.roll_deg));
+  std::filesystem::remove_all(dir);
+  EXPECT_GT(flipped.rms_px, 0.1) << testing::Describe(flipped);
 }
 
 }  // namespace
