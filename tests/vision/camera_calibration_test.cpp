@@ -280,6 +280,40 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(CameraCalibrationCli, RendersABoardWithItsTrueCorners) {
+  const auto dir = testing::ScratchDir("calcam_render");
+  const std::string bin = SILOTWIN_BINARY;
+  const auto image = dir / "board.png", truth = dir / "corners.csv";
+  ASSERT_EQ(Shell(fmt::format("{} -q render --checkerboard 9x6 --square-mm 12 --mm-per-px 0.45 "
+                              "--roll-deg 1.5 --k1 -0.03 --blur 0.7 --board-at 60,60 -o {} "
+                              "--truth {}",
+                              bin, image.string(), truth.string())),
+            0);
+  const BoardView view = FindBoard(cv::imread(image.string(), cv::IMREAD_GRAYSCALE), kBoard, "cli");
+  std::ifstream in(truth);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "ix,iy,x_px,y_px");
+  double s2 = 0;
+  int n = 0;
+  while (std::getline(in, line)) {
+    int ix = 0, iy = 0;
+    double x = 0, y = 0;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%d,%d,%lf,%lf", &ix, &iy, &x, &y), 4) << line;
+    s2 += std::pow(
+        cv::norm(view.corners[static_cast<std::size_t>(iy * 9 + ix)] - cv::Point2d(x, y)), 2);
+    ++n;
+  }
+  EXPECT_EQ(n, 54);
+  EXPECT_LT(std::sqrt(s2 / n), 0.03);  // the detector's 0.014 px RMS on such boards, with margin
+  // A board needs a scale: exit status 2.
+  EXPECT_EQ(Shell(fmt::format("{} -q render --checkerboard 9x6 -o {} 2> /dev/null", bin,
+                              (dir / "no_scale.png").string())),
+            2);
+  EXPECT_FALSE(std::filesystem::exists(dir / "no_scale.png"));
+  std::filesystem::remove_all(dir);
+}
+
 // Round trip: the fitted roll, k1 and scale are the ones CameraGeometry applies (same centre,
 // normalisation and sign). A tube video rendered with roll and distortion, tracked with the keys
 // calibrated from boards seen by the same camera, meets issue 7's bar of 0.1 px.
