@@ -225,7 +225,7 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
       images += " " + file.string();
     } else if (i == 3) {
       cv::Mat sixteen;
-      image.convertTo(sixteen, CV_16U, 257.0);
+      image.convertTo(sixteen, CV_16U, 16.0);  // a 12-bit camera's values in a 16-bit file
       const auto file = dir / "board3.tif";
       cv::imwrite(file.string(), sixteen);
       images += " " + file.string();

@@ -28,13 +28,13 @@ BoardSpec BoardSpec::Parse(const std::string& size, double square_mm, const std:
 }
 
 BoardView FindBoard(const cv::Mat& gray, const BoardSpec& board, const std::string& source) {
-  cv::Mat image8;
-  if (gray.depth() == CV_16U)
-    gray.convertTo(image8, CV_8U, 1.0 / 257.0);
-  else
-    image8 = gray;
-  if (image8.type() != CV_8UC1)
+  if (gray.channels() != 1 || (gray.depth() != CV_8U && gray.depth() != CV_16U))
     throw InputError(fmt::format("{}: not a gray 8- or 16-bit image", source));
+  // 16-bit images (often 10 or 12 significant bits) are stretched to their own range first.
+  cv::Mat image32, image8;
+  gray.convertTo(image32, CV_32F);
+  if (gray.depth() == CV_16U) cv::normalize(image32, image32, 0, 255, cv::NORM_MINMAX);
+  image32.convertTo(image8, CV_8U);
   std::vector<cv::Point2f> found;
   const bool ok =
       cv::findChessboardCorners(image8, board.inner_corners, found,
@@ -55,8 +55,7 @@ BoardView FindBoard(const cv::Mat& gray, const BoardSpec& board, const std::stri
     if ((k + 1) % static_cast<std::size_t>(w) != 0)
       spacing = std::min(spacing, static_cast<double>(cv::norm(found[k + 1] - found[k])));
   cv::Mat smooth;
-  image8.convertTo(smooth, CV_32F);
-  cv::GaussianBlur(smooth, smooth, cv::Size(0, 0), std::min(3.0, 0.075 * spacing));
+  cv::GaussianBlur(image32, smooth, cv::Size(0, 0), std::min(3.0, 0.075 * spacing));
   const int half = std::clamp(static_cast<int>(std::lround(0.27 * spacing)), 2, 12);
   cv::cornerSubPix(smooth, found, cv::Size(half, half), cv::Size(-1, -1),
                    cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
@@ -161,9 +160,11 @@ Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start
   const std::vector<std::pair<const double*, const double*>> blocks = {
       {&fit.roll_deg, &fit.roll_deg}, {&fit.k1, &fit.k1}, {&fit.mm_per_px, &fit.mm_per_px}};
   if (!covariance.Compute(blocks, &problem))
-    throw InputError(
-        "calibrate-camera: roll, k1 and scale are not determined by the corners (singular "
-        "information matrix): use views that spread over the frame");
+    throw InputError(fmt::format(
+        "{}{}: roll, k1 and scale are not determined by the corners (singular information "
+        "matrix): use views that spread over the frame",
+        views.front().source,
+        views.size() > 1 ? fmt::format(" (and {} more)", views.size() - 1) : ""));
   covariance.GetCovarianceBlock(&fit.roll_deg, &fit.roll_deg, &fit.cov_roll);
   covariance.GetCovarianceBlock(&fit.k1, &fit.k1, &fit.cov_k1);
   covariance.GetCovarianceBlock(&fit.mm_per_px, &fit.mm_per_px, &fit.cov_scale);
