@@ -232,6 +232,13 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
     }
   }
   video.release();
+  // A video whose third frame shows no board.
+  cv::VideoWriter gap((dir / "gap.mkv").string(), cv::VideoWriter::fourcc('F', 'F', 'V', '1'), 25.0,
+                      placements[0].size, false);
+  gap.write(RenderCheckerboard(placements[0]).image);
+  gap.write(RenderCheckerboard(placements[1]).image);
+  gap.write(cv::Mat(placements[0].size, CV_8UC1, cv::Scalar(128)));
+  gap.release();
   const std::string bin = SILOTWIN_BINARY;
   const auto fragment = dir / "camera.toml";
   ASSERT_EQ(Shell(fmt::format("{} -q calibrate-camera{} --board 9x6 --square-mm 12 -o {} > {}", bin,
@@ -270,6 +277,9 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
   };
   EXPECT_EQ(run_bad(images + " " + (dir / "blank.png").string() + " --square-mm 12"), 2);
   EXPECT_NE(ReadText(err).find("blank.png"), std::string::npos) << ReadText(err);
+  EXPECT_EQ(run_bad((dir / "gap.mkv").string() + " --every 1 --square-mm 12"), 2);
+  EXPECT_NE(ReadText(err).find("gap.mkv, frame 2: no checkerboard"), std::string::npos)
+      << ReadText(err);
   EXPECT_EQ(run_bad((dir / "garbage.png").string() + " --square-mm 12"), 2);
   EXPECT_NE(ReadText(err).find("garbage.png"), std::string::npos) << ReadText(err);
   EXPECT_EQ(run_bad(images + " --board 8x6 --square-mm 12"), 2);

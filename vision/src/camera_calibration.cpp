@@ -236,7 +236,7 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
         "towards the corners of the frame",
         views.front().source,
         views.size() > 1 ? fmt::format(" (and {} more)", views.size() - 1) : "",
-        views.size() > 1 ? "s cover" : " covers", 100 * r_max / half_diag, layout_k1_sigma,
+        views.size() > 1 ? "s are" : " is", 100 * r_max / half_diag, layout_k1_sigma,
         options.assumed_corner_precision_px, options.max_k1_sigma));
   }
 
