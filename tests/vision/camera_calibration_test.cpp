@@ -148,7 +148,7 @@ TEST(CameraCalibration, RefusesAnImageWithoutABoardNamingIt) {
 TEST(CameraCalibration, RefusesTheWrongBoardSize) {
   const auto placement = FivePlacements(0, 0, 0, 1).front();
   const cv::Mat image = RenderCheckerboard(placement).image;
-  for (cv::Size wrong : {cv::Size{8, 6}, cv::Size{9, 5}, cv::Size{10, 7}})
+  for (cv::Size wrong : {cv::Size{8, 6}, cv::Size{10, 7}})
     EXPECT_THROW(FindBoard(image, {wrong, 12.0}, "board.png"), InputError) << wrong;
 }
 

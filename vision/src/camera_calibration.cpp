@@ -15,6 +15,14 @@
 
 namespace silotwin::vision {
 
+namespace {
+// Row-major index of grid point (x, y) in rows of `width` (computed in size_t).
+std::size_t GridIndex(int x, int y, int width) {
+  return static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+         static_cast<std::size_t>(x);
+}
+}  // namespace
+
 BoardSpec BoardSpec::Parse(const std::string& size, double square_mm, const std::string& what) {
   int w = 0, h = 0;
   char tail = 0;
@@ -80,8 +88,8 @@ BoardView FindBoard(const cv::Mat& gray, const BoardSpec& board, const std::stri
         ix = along_col.x > 0 ? r : h - 1 - r;
         iy = along_row.y > 0 ? c : w - 1 - c;
       }
-      const cv::Point2f p = found[static_cast<std::size_t>(r * w + c)];
-      view.corners[static_cast<std::size_t>(iy * view.grid.width + ix)] = {p.x, p.y};
+      const cv::Point2f p = found[GridIndex(c, r, w)];
+      view.corners[GridIndex(ix, iy, view.grid.width)] = {p.x, p.y};
     }
   return view;
 }
@@ -128,7 +136,7 @@ Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start
     const BoardView& view = views[v];
     for (int iy = 0; iy < view.grid.height; ++iy)
       for (int ix = 0; ix < view.grid.width; ++ix) {
-        const auto k = static_cast<std::size_t>(iy * view.grid.width + ix);
+        const std::size_t k = GridIndex(ix, iy, view.grid.width);
         if (excluded[v][k]) continue;
         const CornerResidual r{ix * board.square_mm,
                                iy * board.square_mm,
@@ -181,7 +189,7 @@ Fit Start(const std::vector<BoardView>& views, const BoardSpec& board) {
   for (const BoardView& view : views)
     for (int iy = 0; iy < view.grid.height; ++iy)
       for (int ix = 0; ix + 1 < view.grid.width; ++ix) {
-        const auto k = static_cast<std::size_t>(iy * view.grid.width + ix);
+        const std::size_t k = GridIndex(ix, iy, view.grid.width);
         const cv::Point2d step = view.corners[k + 1] - view.corners[k];
         spacing += cv::norm(step), dx += step.x, dy += step.y, ++n;
       }
@@ -218,6 +226,7 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
                                    view.corners.size(), board.inner_corners.area()));
   }
   std::vector<std::vector<bool>> excluded;
+  excluded.reserve(views.size());
   for (const BoardView& view : views) excluded.emplace_back(view.corners.size(), false);
   const Fit first = Solve(views, board, Start(views, board), excluded);
 
@@ -250,7 +259,7 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
       std::vector<double> norms;
       for (int iy = 0; iy < view.grid.height; ++iy)
         for (int ix = 0; ix < view.grid.width; ++ix) {
-          const auto k = static_cast<std::size_t>(iy * view.grid.width + ix);
+          const std::size_t k = GridIndex(ix, iy, view.grid.width);
           const CornerResidual r{ix * board.square_mm,
                                  iy * board.square_mm,
                                  view.corners[k].x,
@@ -296,7 +305,7 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
   cal.k1_sigma = std::sqrt(variance * fit.cov_k1);
   cal.mm_per_px = fit.mm_per_px;
   cal.mm_per_px_sigma = std::sqrt(variance * fit.cov_scale);
-  cal.rms_px = std::sqrt(fit.ssr / (fit.residuals / 2));
+  cal.rms_px = std::sqrt(2.0 * fit.ssr / fit.residuals);  // per corner (two residuals)
   cal.views = static_cast<int>(views.size());
   cal.corners = fit.residuals / 2;
   cal.image_size = views.front().image_size;

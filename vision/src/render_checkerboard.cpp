@@ -64,11 +64,15 @@ RenderedBoard RenderCheckerboard(const CheckerboardSettings& s) {
   };
   // Pixel corners mapped to the board once (each is shared by four pixels).
   const int w = s.size.width, h = s.size.height;
-  std::vector<cv::Point2d> grid(static_cast<std::size_t>((w + 1) * (h + 1)));
+  std::vector<cv::Point2d> grid(static_cast<std::size_t>(w + 1) * static_cast<std::size_t>(h + 1));
+  auto at = [&](int u, int v) -> cv::Point2d& {
+    return grid[static_cast<std::size_t>(v) * static_cast<std::size_t>(w + 1) +
+                static_cast<std::size_t>(u)];
+  };
   for (int v = 0; v <= h; ++v)
     for (int u = 0; u <= w; ++u) {
       const cv::Point2d ideal = camera.ToIdeal({u - 0.5, v - 0.5});
-      grid[static_cast<std::size_t>(v * (w + 1) + u)] = (ideal - s.origin_px) / square_px;
+      at(u, v) = (ideal - s.origin_px) / square_px;
     }
   cv::Mat frame(s.size, CV_64F);
   for (int v = 0; v < h; ++v) {
@@ -76,10 +80,10 @@ RenderedBoard RenderCheckerboard(const CheckerboardSettings& s) {
     for (int u = 0; u < w; ++u) {
       Polygon quad;
       quad.n = 4;
-      quad.p[0] = grid[static_cast<std::size_t>(v * (w + 1) + u)];
-      quad.p[1] = grid[static_cast<std::size_t>(v * (w + 1) + u + 1)];
-      quad.p[2] = grid[static_cast<std::size_t>((v + 1) * (w + 1) + u + 1)];
-      quad.p[3] = grid[static_cast<std::size_t>((v + 1) * (w + 1) + u)];
+      quad.p[0] = at(u, v);
+      quad.p[1] = at(u + 1, v);
+      quad.p[2] = at(u + 1, v + 1);
+      quad.p[3] = at(u, v + 1);
       double x0 = quad.p[0].x, x1 = x0, y0 = quad.p[0].y, y1 = y0;
       for (int k = 1; k < 4; ++k) {
         x0 = std::min(x0, quad.p[static_cast<std::size_t>(k)].x);

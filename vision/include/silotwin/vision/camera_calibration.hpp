@@ -41,8 +41,9 @@ struct BoardView {
 BoardView FindBoard(const cv::Mat& gray, const BoardSpec& board, const std::string& source);
 
 struct CalibrationOptions {
-  // A view whose corner is further than this many robust standard deviations (and 0.05 px) from
-  // the fit is reported as an outlier and left out of the final fit.
+  // A corner further from the first fit than this many robust standard deviations (median
+  // residual / 1.1774, Rayleigh) and than 0.05 px is an outlier: reported and left out of the
+  // final fit. 4 sigma: a Gaussian corner exceeds it with odds 3e-4 (0.1 of 270 corners).
   double outlier_sigmas = 4.0;
   // Refuse boards that cannot determine k1: the k1 uncertainty the corner layout alone allows,
   // at this corner precision, must not exceed max_k1_sigma. 0.002 is the k1 error that moves a
