@@ -198,6 +198,19 @@ TEST(CameraCalibration, ReportsAndLeavesOutACornerOffTheBoard) {
   ExpectRecovered(cal, truth);
 }
 
+TEST(CameraCalibration, ABoardTheModelCannotFitIsARunError) {
+  // A third of the corners 2 px off (a warped board): more than a fifth are outliers.
+  std::vector<BoardView> views = FindAll(FivePlacements(1.5, -0.03, 2.0, 4));
+  for (BoardView& view : views)
+    for (std::size_t k = 0; k < view.corners.size(); k += 3) view.corners[k].y += 2.0;
+  try {
+    CalibrateCamera(views, kBoard);
+    FAIL() << "no error";
+  } catch (const RunError& e) {
+    EXPECT_NE(std::string(e.what()).find("does not fit"), std::string::npos) << e.what();
+  }
+}
+
 int Shell(const std::string& command) { return WEXITSTATUS(std::system(command.c_str())); }
 
 std::string ReadText(const std::filesystem::path& p) {

@@ -124,9 +124,10 @@ struct Fit {
   int residuals = 0, parameters = 0;
 };
 
-// Least squares over the corners not in `excluded` (per view, per corner index).
+// Least squares over the corners not in `excluded` (per view, per corner index); with
+// robust_scale_px > 0 under a Cauchy loss of that scale (for finding outliers).
 Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start,
-          const std::vector<std::vector<bool>>& excluded) {
+          const std::vector<std::vector<bool>>& excluded, double robust_scale_px = 0) {
   const cv::Point2d centre = ImageCentre(views.front().image_size);
   const double half_diag = HalfDiagonal(views.front().image_size);
   ceres::Problem problem;
@@ -147,7 +148,8 @@ Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start
                                half_diag};
         problem.AddResidualBlock(
             new ceres::AutoDiffCostFunction<CornerResidual, 2, 1, 1, 1, 2>(new CornerResidual(r)),
-            nullptr, &fit.roll_deg, &fit.k1, &fit.mm_per_px, fit.origin[v].data());
+            robust_scale_px > 0 ? new ceres::CauchyLoss(robust_scale_px) : nullptr, &fit.roll_deg,
+            &fit.k1, &fit.mm_per_px, fit.origin[v].data());
         residuals += 2;
       }
   }
@@ -275,7 +277,10 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
     }
     return out;
   };
-  const auto norms = residual_norms(first);
+  // Outliers against a robust refit: in plain least squares a few bad corners drag the fit
+  // towards them and hide among the others' residuals. Cauchy scale 0.1 px: corners at the
+  // detector's typical precision (0.02-0.1 px) keep almost full weight.
+  const auto norms = residual_norms(Solve(views, board, first, excluded, 0.1));
   std::vector<double> all;
   for (const auto& n : norms) all.insert(all.end(), n.begin(), n.end());
   const double robust_sigma = Median(all) / 1.1774;

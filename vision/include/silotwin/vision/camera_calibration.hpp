@@ -41,7 +41,7 @@ struct BoardView {
 BoardView FindBoard(const cv::Mat& gray, const BoardSpec& board, const std::string& source);
 
 struct CalibrationOptions {
-  // A corner further from the first fit than this many robust standard deviations (median
+  // A corner further from a robust (Cauchy) fit than this many robust standard deviations (median
   // residual / 1.1774, Rayleigh) and than 0.05 px is an outlier: reported and left out of the
   // final fit. 4 sigma: a Gaussian corner exceeds it with odds 3e-4 (0.1 of 270 corners).
   double outlier_sigmas = 4.0;
