@@ -90,6 +90,13 @@ CubicSpline::CubicSpline(std::vector<double> s, double origin, double spacing)
     for (double& c : s) c *= 6.0;
   }
   coefficients_ = std::move(s);
+  UpdatePrefix();
+}
+
+void CubicSpline::UpdatePrefix() {
+  prefix_.assign(coefficients_.size() + 1, 0.0);
+  for (std::size_t k = 0; k < coefficients_.size(); ++k)
+    prefix_[k + 1] = prefix_[k] + coefficients_[k];
 }
 
 namespace {
@@ -131,7 +138,47 @@ CubicSpline CubicSpline::FromCoefficients(std::vector<double> coefficients, doub
   s.coefficients_ = std::move(coefficients);
   s.origin_ = origin;
   s.spacing_ = spacing;
+  s.UpdatePrefix();
   return s;
+}
+
+namespace {
+// Integral of the centred cubic B-spline basis from -2 to t (0 below -2, 1 above 2).
+inline double IntegratedBspline3(double t) {
+  if (t <= -2) return 0;
+  if (t >= 2) return 1;
+  if (t <= -1) {
+    const double u = (2 + t) * (2 + t);
+    return u * u / 24;
+  }
+  if (t >= 1) {
+    const double u = (2 - t) * (2 - t);
+    return 1 - u * u / 24;
+  }
+  const double t2 = t * t;
+  return 0.5 + t * (2.0 / 3.0 - t2 / 3.0) + (t < 0 ? -1 : 1) * t2 * t2 / 8;
+}
+}  // namespace
+
+double CubicSpline::Antiderivative(double u) const {
+  const int n = static_cast<int>(coefficients_.size());
+  const int k = static_cast<int>(std::floor(u));
+  double v = prefix_[static_cast<std::size_t>(std::clamp(k - 1, 0, n))];
+  for (int j = std::max(0, k - 1); j <= std::min(n - 1, k + 2); ++j)
+    v += coefficients_[static_cast<std::size_t>(j)] * IntegratedBspline3(u - j);
+  return v;
+}
+
+bool CubicSpline::has_exact_mean(double a, double b) const {
+  // Coefficients beyond the ends are mirrored by value(); their integral is not kept.
+  const double ua = (a - origin_) / spacing_, ub = (b - origin_) / spacing_;
+  return ua >= 1 && ub <= static_cast<double>(coefficients_.size()) - 2 && ub > ua;
+}
+
+double CubicSpline::mean(double a, double b) const {
+  if (!has_exact_mean(a, b)) return std::numeric_limits<double>::quiet_NaN();
+  const double ua = (a - origin_) / spacing_, ub = (b - origin_) / spacing_;
+  return (Antiderivative(ub) - Antiderivative(ua)) / (ub - ua);
 }
 
 CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<double>& v, double begin,
@@ -161,13 +208,21 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
     const BoxBlur box(blur_rows ? (*blur_rows)[s] : 0.0);
     const int first = static_cast<int>(std::floor((x[s] - origin) / spacing)) - 1 - reach;
     std::fill(row.begin(), row.end(), 0.0);
-    for (int p = 0; p < box.points(); ++p) {
-      const double u = (x[s] + box.Offset(p) - origin) / spacing, fk = std::floor(u);
+    const double u = (x[s] - origin) / spacing;
+    if (box.length() > 0) {
+      // each basis function integrated exactly over the box (the knots beyond [begin, end]
+      // keep every box inside the coefficients)
+      const double half = 0.5 * box.length() / spacing, ua = u - half, ub = u + half;
+      for (int j = static_cast<int>(std::floor(ua)) - 1; j <= static_cast<int>(std::floor(ub)) + 2;
+           ++j)
+        row[static_cast<std::size_t>(j - first)] =
+            (IntegratedBspline3(ub - j) - IntegratedBspline3(ua - j)) / (ub - ua);
+    } else {
+      const double fk = std::floor(u);
       const int k = static_cast<int>(fk);
       double w[4], dw[4];
       Bspline3(u - fk, w, dw);
-      for (int i = 0; i < 4; ++i)
-        row[static_cast<std::size_t>(k - 1 + i - first)] += w[i] / box.points();
+      for (int i = 0; i < 4; ++i) row[static_cast<std::size_t>(k - 1 + i - first)] = w[i];
     }
     for (int i = 0; i <= kBand; ++i) {
       const double ri = row[static_cast<std::size_t>(i)];
@@ -219,19 +274,26 @@ double CubicSpline::derivative(double x) const {
 // ---- registration ----
 
 BoxBlur::BoxBlur(double length) : length_(std::max(0.0, length)) {
+  // Under a thousandth of a row the box changes a value by L^2 s'' / 24 < 1e-7 s'': sharp (and
+  // the exact mean's difference quotient would be rounding noise).
+  if (length_ < 1e-3) length_ = 0;
   points_ = std::max(1, static_cast<int>(std::ceil(length_ / 0.25)));
 }
-double BoxBlur::Offset(int j) const { return ((j + 0.5) / points_ - 0.5) * length_; }
 double BoxBlur::Value(const CubicSpline& s, double x) const {
-  if (points_ == 1) return s.value(x);
-  double v = 0;
-  for (int j = 0; j < points_; ++j) v += s.value(x + Offset(j));
+  if (length_ == 0) return s.value(x);
+  if (s.has_exact_mean(x - 0.5 * length_, x + 0.5 * length_))
+    return s.mean(x - 0.5 * length_, x + 0.5 * length_);
+  double v = 0;  // near the ends: midpoint rule over the mirrored spline
+  for (int j = 0; j < points_; ++j) v += s.value(x + ((j + 0.5) / points_ - 0.5) * length_);
   return v / points_;
 }
 double BoxBlur::Derivative(const CubicSpline& s, double x) const {
-  if (points_ == 1) return s.derivative(x);
+  if (length_ == 0) return s.derivative(x);
+  // d/dx of the box mean: the ends' difference over the length, exact for the value above
+  if (s.has_exact_mean(x - 0.5 * length_, x + 0.5 * length_))
+    return (s.value(x + 0.5 * length_) - s.value(x - 0.5 * length_)) / length_;
   double v = 0;
-  for (int j = 0; j < points_; ++j) v += s.derivative(x + Offset(j));
+  for (int j = 0; j < points_; ++j) v += s.derivative(x + ((j + 0.5) / points_ - 0.5) * length_);
   return v / points_;
 }
 
@@ -255,6 +317,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   const double span = ref_last - ref_first;
 
   double best_d = predicted_shift, best_gain = 1, best_offset = 0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();
   if (params.search_radius > 0) {
     // 1) search: best normalised cross-correlation near the prediction, in whole rows and then
     // in quarter rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
@@ -287,6 +350,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       if (q != 0) try_shift(coarse + 0.25 * q);
 
     if (best_score <= -2) return std::nullopt;
+    correlation = best_score;
   } else {
     // No search: gain and offset from a straight-line fit at the prediction, refitted on the 70 %
     // best-fitting rows so that an occluder cannot skew the start.
@@ -306,11 +370,14 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
       best_offset = (sy - best_gain * sx) / m;
       if (round == 1) break;
-      std::sort(xy.begin(), xy.end(), [&](const auto& a, const auto& b) {
-        return std::abs(a.second - best_gain * a.first - best_offset) <
-               std::abs(b.second - best_gain * b.first - best_offset);
-      });
-      xy.resize(std::max<std::size_t>(6, xy.size() * 7 / 10));
+      // the best-fitting 70 % (which, not in what order)
+      const std::size_t keep = std::max<std::size_t>(6, xy.size() * 7 / 10);
+      std::nth_element(xy.begin(), xy.begin() + static_cast<long>(keep - 1), xy.end(),
+                       [&](const auto& a, const auto& b) {
+                         return std::abs(a.second - best_gain * a.first - best_offset) <
+                                std::abs(b.second - best_gain * b.first - best_offset);
+                       });
+      xy.resize(keep);
     }
   }
 
@@ -319,6 +386,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   r.shift = best_d;
   r.gain = best_gain;
   r.offset = best_offset;
+  r.correlation = correlation;
   std::vector<double> res;
   double scale = 0;
   for (int it = 0; it < params.max_iterations; ++it) {
@@ -340,13 +408,14 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     scale = std::max(1.4826 * absr[absr.size() / 2], params.noise_floor);
     const double c = params.tukey_c * (it < 3 ? 4.0 : 1.0);  // wide at first: far from the fit
     double A[3][3] = {}, g[3] = {};
-    double wsum = 0, wres2 = 0;
+    double wsum = 0, wres2 = 0, truncated2 = 0;
     int inliers = 0, used = 0;
     for (int k = k0; k <= k1; ++k) {
       const double e = res[static_cast<std::size_t>(k - k0)];
       if (!std::isfinite(e)) continue;
       ++used;
       const double u = e / (c * scale);
+      truncated2 += std::min(e * e, c * scale * c * scale);
       if (std::abs(u) >= 1) continue;
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
@@ -372,6 +441,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     r.shift_sigma = std::sqrt(std::max(0.0, cov(0, 0)));
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
+    r.truncated_rms = std::sqrt(truncated2 / std::max(1, used));
     if (std::abs(step[0]) > params.search_radius + 2.0) return std::nullopt;
     // 1e-4 row: two orders below the accuracy sought; more iterations only cost time
     if (std::abs(step[0]) < 1e-4 && it > 2) break;

@@ -10,6 +10,7 @@
 // Tukey reweighting drops rows hidden by a clamp, reflections or clinging grains.
 #pragma once
 
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -54,13 +55,21 @@ class CubicSpline {
                                       double spacing);
   double value(double x) const;
   double derivative(double x) const;
+  // Mean over [a, b] (a < b), exact: the difference of the antiderivative (prefix sums of the
+  // coefficients plus the integrated basis), so a box of any length costs two evaluations. NaN
+  // where the interval reaches the mirrored coefficients beyond the ends.
+  double mean(double a, double b) const;
+  bool has_exact_mean(double a, double b) const;  // [a, b] clear of the mirrored coefficients
   double begin() const { return origin_; }
   double end() const {
     return origin_ + spacing_ * (static_cast<double>(coefficients_.size()) - 1);
   }
 
  private:
+  void UpdatePrefix();
+  double Antiderivative(double u) const;  // in coefficient units, from coefficient 0 on
   std::vector<double> coefficients_;
+  std::vector<double> prefix_;  // prefix_[k] = c_0 + ... + c_{k-1}
   double origin_ = 0, spacing_ = 1;
 };
 
@@ -75,13 +84,13 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
                            double end, double spacing, double smoothing = 1e-3,
                            const std::vector<double>* blur_rows = nullptr);
 
-// Average over a box of `length` rows centred on x (motion blur during the exposure), by the
-// midpoint rule with points at most a quarter row apart.
+// Average over a box of `length` rows centred on x (motion blur during the exposure): exact
+// (CubicSpline::mean), by the midpoint rule with points at most a quarter row apart only where
+// the box reaches beyond the spline's coefficients.
 class BoxBlur {
  public:
   explicit BoxBlur(double length);
-  int points() const { return points_; }
-  double Offset(int j) const;  // of quadrature point j from the centre
+  double length() const { return length_; }
   double Value(const CubicSpline& s, double x) const;
   double Derivative(const CubicSpline& s, double x) const;
 
@@ -96,6 +105,11 @@ struct Registration {
   double shift_sigma = 0;   // standard error of d from the residuals
   double residual_rms = 0;  // of the inlier rows, intensity units
   double inlier_fraction = 0;
+  // RMS over all rows with each outlier counted at the Tukey cutoff (the truncated-quadratic
+  // cost): unlike residual_rms it does not improve when a wrong shift turns the sharp faces'
+  // rows into outliers, so it ranks two registrations of one frame.
+  double truncated_rms = 0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();  // best of the search, if any
   int iterations = 0;
 };
 
