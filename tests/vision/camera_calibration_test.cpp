@@ -324,7 +324,9 @@ TEST(CameraCalibrationCli, RendersABoardWithItsTrueCorners) {
     double x = 0, y = 0;
     ASSERT_EQ(std::sscanf(line.c_str(), "%d,%d,%lf,%lf", &ix, &iy, &x, &y), 4) << line;
     s2 += std::pow(
-        cv::norm(view.corners[static_cast<std::size_t>(iy * 9 + ix)] - cv::Point2d(x, y)), 2);
+        cv::norm(view.corners.at(static_cast<std::size_t>(iy) * 9 + static_cast<std::size_t>(ix)) -
+                 cv::Point2d(x, y)),
+        2);
     ++n;
   }
   EXPECT_EQ(n, 54);
