@@ -1,6 +1,7 @@
 #include "silotwin/calibration/dem_calibration.hpp"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -504,6 +505,33 @@ class IterationCounter : public ceres::IterationCallback {
   const std::vector<double>& noise_;
 };
 
+// A packing shifts a whole curve: two replays from different packings differ in Q(h) (and
+// P_bottom(h)) mostly by a common relative offset of a few per cent, far beyond the cells' own
+// scatter, and so does a measured run from the packing the experiment happened to have. Cells
+// taken as independent average that offset away, and the error comes out several times too small
+// (0.450 +- 0.005 for a truth of 0.5 on the twin). So each curve carries a common mode: a relative
+// offset epsilon of all its cells, whose direction in the weighted residuals is
+// w_j = d r_j / d epsilon = mean_j / error_j.
+struct CurveOffset {
+  std::size_t target = 0;             // the measured run
+  std::size_t offset = 0, count = 0;  // its residuals
+  int kind = 0;                       // 0: Q(h), 1: P_bottom(h)
+  Eigen::VectorXd w;
+  // The variance the cells' independent replay noise alone gives the fitted epsilon, so that it is
+  // not counted twice: sum_j w_j^2 v_j^2 / (w^T w)^2.
+  double independent_var = 0;
+};
+constexpr int kCurveKinds = 2;
+constexpr const char* kCurveKindName[kCurveKinds] = {"Q", "P_bottom"};
+
+// Relative offset variances of a curve per kind: what one measured run's packing gives (its
+// repeats' spread, at least what the twin's own packings give) and one replay's (the scatter of
+// the replays about the response surface, beyond the cells' independent noise).
+struct OffsetVariances {
+  std::array<double, kCurveKinds> measured{};
+  std::array<double, kCurveKinds> replay{};
+};
+
 // A local model of every residual, r(u) = a + G (u - u0) + diagonal curvature, fitted by least
 // squares to the successful replays within one stencil step of u0.
 struct ResponseSurface {
@@ -513,6 +541,7 @@ struct ResponseSurface {
   Eigen::MatrixXd raw_information;  // G^T G as fitted, the noise's part included
   Eigen::MatrixXd meat;             // G^T V G, V the variance of a
   std::size_t points = 0;
+  OffsetVariances offsets;  // the curves' common modes that went into V
 
   // The Gauss-Newton step to the surface's minimum, within a stencil step and the bounds, taken
   // only along directions the noise-corrected information determines to better than the
@@ -546,6 +575,8 @@ struct ResponseSurface {
 ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& evaluated,
                                    const std::vector<double>& u0, const std::vector<double>& steps,
                                    const std::vector<double>& noise,
+                                   const std::vector<CurveOffset>& curves,
+                                   const std::array<double, kCurveKinds>& measured_repeat_var,
                                    const ReplayCallback& fallback) {
   const auto n = static_cast<Eigen::Index>(u0.size());
   const auto m = static_cast<Eigen::Index>(noise.size());
@@ -585,6 +616,28 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
     const Eigen::MatrixXd B = XtX_inv * X.transpose() * R;  // cols x m
     s.a = B.row(0).transpose();
     s.G = B.middleRows(1, n).transpose() * inv_steps.asDiagonal();
+    // Each replay's common offset is the projection of its misfit to the surface on w; their
+    // scatter (N - cols degrees of freedom per curve), less what the cells' independent noise
+    // gives it, is one replay's offset variance.
+    const Eigen::MatrixXd E = R - X * B;
+    const double dof = static_cast<double>(static_cast<Eigen::Index>(near.size()) - cols);
+    std::array<double, kCurveKinds> sum{}, count{};
+    for (const auto& c : curves) {
+      const auto off = static_cast<Eigen::Index>(c.offset),
+                 len = static_cast<Eigen::Index>(c.count);
+      const double ww = c.w.squaredNorm();
+      double ss = 0;
+      for (Eigen::Index k = 0; k < E.rows(); ++k) {
+        const double eps = E.row(k).segment(off, len).dot(c.w) / ww;
+        ss += eps * eps;
+      }
+      if (dof > 0) {
+        sum[c.kind] += ss - dof * c.independent_var;
+        count[c.kind] += dof;
+      }
+    }
+    for (int k = 0; k < kCurveKinds; ++k)
+      s.offsets.replay[k] = count[k] > 0 ? std::max(0.0, sum[k] / count[k]) : 0.0;
   } else {
     // Not enough distinct replays (failed stencil points): the centre and its differences.
     spdlog::warn("response surface: only {} usable replays near the solution; using the stencil",
@@ -609,11 +662,101 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
     const double var_a = (1 - v2) + v2 * XtX_inv(0, 0);
     s.meat += var_a * s.G.row(j).transpose() * s.G.row(j);
   }
+  // The curves' common modes: the measured run's offset is common to every replay, the replays'
+  // is averaged by the surface like their cells' noise. A measured run's packing is taken to vary
+  // at least as much as the twin's (its repeats, when there are any, may say more): a run that is
+  // itself an average of repeats is then given a conservative error.
+  for (int k = 0; k < kCurveKinds; ++k)
+    s.offsets.measured[k] = std::max(measured_repeat_var[k], s.offsets.replay[k]);
+  for (const auto& c : curves) {
+    const auto off = static_cast<Eigen::Index>(c.offset), len = static_cast<Eigen::Index>(c.count);
+    const Eigen::VectorXd g = s.G.middleRows(off, len).transpose() * c.w;  // d(w^T r)/du
+    const double var_eps = s.offsets.measured[c.kind] + s.offsets.replay[c.kind] * XtX_inv(0, 0);
+    s.meat += var_eps * g * g.transpose();
+    noise_sq += s.offsets.replay[c.kind] * c.w.squaredNorm();  // the offsets' share of Cov(G)
+  }
   // E[G^T G] = G0^T G0 + sum_j Cov(G_j): remove the noise's share, keeping the matrix >= 0.
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(s.information - noise_sq * slope_cov);
   const Eigen::VectorXd clipped = eig.eigenvalues().cwiseMax(0.0);
   s.information = eig.eigenvectors() * clipped.asDiagonal() * eig.eigenvectors().transpose();
   return s;
+}
+
+// The common modes of every measured curve, in the residuals' order (Q(h), h(t), P_bottom(h) per
+// run): w from the measured means over the residuals' own errors.
+std::vector<CurveOffset> CurveOffsets(const std::vector<MeasuredTarget>& targets,
+                                      const ResidualOptions& o, const std::vector<double>& noise) {
+  std::vector<CurveOffset> curves;
+  std::size_t offset = 0;
+  auto add = [&](std::size_t t, int kind, const CellMeans& measured,
+                 const std::vector<double>& sim_err) {
+    CurveOffset c;
+    c.target = t;
+    c.offset = offset;
+    c.count = measured.mean.size();
+    c.kind = kind;
+    c.w.resize(static_cast<Eigen::Index>(c.count));
+    double wv = 0;
+    for (std::size_t j = 0; j < c.count; ++j) {
+      const double w = measured.mean[j] / std::hypot(measured.error[j], sim_err[j]);
+      c.w(static_cast<Eigen::Index>(j)) = w;
+      wv += w * w * noise[offset + j] * noise[offset + j];
+    }
+    c.independent_var = wv / (c.w.squaredNorm() * c.w.squaredNorm());
+    curves.push_back(std::move(c));
+  };
+  for (std::size_t t = 0; t < targets.size(); ++t) {
+    const MeasuredTarget& target = targets[t];
+    const std::size_t cells = target.h_cell_mm.size();
+    if (o.use_Q_of_h) add(t, 0, target.measured, target.sim_Q_err);
+    offset += o.use_Q_of_h ? cells : 0;
+    offset += o.use_h_of_t ? cells : 0;
+    if (target.measured_P_bottom) add(t, 1, *target.measured_P_bottom, target.sim_P_err);
+    offset += target.measured_P_bottom ? cells : 0;
+  }
+  return curves;
+}
+
+// A measured curve's relative offset variance from its repeats (runs of one load): half the mean
+// square of the pairs' relative mean difference, less what the cells' errors give it. 0 where no
+// load was measured twice.
+std::array<double, kCurveKinds> MeasuredRepeatOffsetVariance(
+    const std::vector<MeasuredTarget>& targets) {
+  std::array<double, kCurveKinds> sum{}, pairs{};
+  for (std::size_t a = 0; a < targets.size(); ++a)
+    for (std::size_t b = a + 1; b < targets.size(); ++b) {
+      const ReplayCondition &ca = targets[a].condition, &cb = targets[b].condition;
+      if (ca.overweight_g != cb.overweight_g || ca.piston_present != cb.piston_present ||
+          ca.experiment.source_text != cb.experiment.source_text)
+        continue;
+      for (int kind = 0; kind < kCurveKinds; ++kind) {
+        const CellMeans* ma = kind == 0 ? &targets[a].measured : nullptr;
+        const CellMeans* mb = kind == 0 ? &targets[b].measured : nullptr;
+        if (kind == 1) {
+          if (!targets[a].measured_P_bottom || !targets[b].measured_P_bottom) continue;
+          ma = &*targets[a].measured_P_bottom;
+          mb = &*targets[b].measured_P_bottom;
+        }
+        if (ma->mean.size() != mb->mean.size() || ma->mean.empty()) continue;
+        double num = 0, den = 0, indep = 0;
+        for (std::size_t j = 0; j < ma->mean.size(); ++j) {
+          const double mean = 0.5 * (ma->mean[j] + mb->mean[j]);
+          const double var = ma->error[j] * ma->error[j] + mb->error[j] * mb->error[j];
+          // epsilon_a - epsilon_b, weighted by each cell's precision on the relative scale
+          const double weight = mean * mean / var;
+          num += weight * (ma->mean[j] - mb->mean[j]) / mean;
+          den += weight;
+          indep += weight;  // sum weight^2 * var / mean^2 = sum weight
+        }
+        const double d = num / den;
+        sum[kind] += 0.5 * (d * d - indep / (den * den));
+        pairs[kind] += 1;
+      }
+    }
+  std::array<double, kCurveKinds> var{};
+  for (int k = 0; k < kCurveKinds; ++k)
+    var[k] = pairs[k] > 0 ? std::max(0.0, sum[k] / pairs[k]) : 0;
+  return var;
 }
 
 }  // namespace
@@ -677,6 +820,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
       noise.push_back(t.sim_P_err[c] / std::hypot(t.measured_P_bottom->error[c], t.sim_P_err[c]));
   }
   const std::size_t m = noise.size();
+  const std::vector<CurveOffset> curves = CurveOffsets(targets, options.residuals, noise);
+  const std::array<double, kCurveKinds> measured_repeat_var = MeasuredRepeatOffsetVariance(targets);
 
   ReplayCallback callback(evaluator, options, u.data(), noise, steps);
   callback.Prepare(false, Role::kStart);  // from the cache: the start was just run
@@ -719,7 +864,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   for (int round = 0; round < 4; ++round) {
     callback.Prepare(true, Role::kFinal);
     if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
-    surface = FitResponseSurface(evaluator.evaluated(), u, callback.steps(), noise, callback);
+    surface = FitResponseSurface(evaluator.evaluated(), u, callback.steps(), noise, curves,
+                                 measured_repeat_var, callback);
     const Eigen::VectorXd delta = surface.Step(options.parameters, u, callback.steps());
     bool converged = true;
     for (std::size_t i = 0; i < n; ++i) {
@@ -842,6 +988,13 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
                              ? fmt::format("{:.2f}", 1 / std::sqrt(lambda(k)))
                              : std::string("unbounded"));
     }
+    // A parameter the search left on a bound is where the data would push it further: the
+    // curvature there describes the box, not the data, so no error is a confidence interval.
+    const double span = ToInternal(spec, spec.upper) - ToInternal(spec, spec.lower);
+    for (const auto& [bound, side] : {std::pair{spec.lower, "lower"}, {spec.upper, "upper"}})
+      if (std::abs(u[i] - ToInternal(spec, bound)) < 1e-6 * span)
+        why += fmt::format("{}at its {} bound {:g}: the data would take it beyond",
+                           why.empty() ? "" : "; ", side, bound);
     fp.identifiable = why.empty();
     fp.note = why;
     result.parameters.push_back(fp);
@@ -903,6 +1056,12 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   result.numbers["mean_replay_wall_s"] = evaluator.mean_replay_wall_s();
   result.numbers["ceres_iterations"] = static_cast<double>(summary.iterations.size());
   result.numbers["residuals"] = static_cast<double>(m);
+  for (int k = 0; k < kCurveKinds; ++k) {
+    result.numbers[fmt::format("curve_offset_{}_measured", kCurveKindName[k])] =
+        std::sqrt(surface.offsets.measured[k]);
+    result.numbers[fmt::format("curve_offset_{}_replay", kCurveKindName[k])] =
+        std::sqrt(surface.offsets.replay[k]);
+  }
   const auto snr = callback.signal_to_noise();
   for (std::size_t i = 0; i < n; ++i) {
     result.numbers["derivative_step_" + names[i]] = callback.steps()[i];
@@ -934,6 +1093,15 @@ std::string Summarize(const CalibrationResult& r) {
     for (std::size_t j = i + 1; j < n; ++j)
       out += fmt::format("  corr({}, {}) = {:+.3f}\n", r.parameters[i].name, r.parameters[j].name,
                          r.correlation[i * n + j]);
+  auto offset = [&](const std::string& key) -> std::string {
+    const auto it = r.numbers.find(key);
+    return it == r.numbers.end() ? std::string("-") : fmt::format("{:.2g} %", 100 * it->second);
+  };
+  out += fmt::format(
+      "  a packing's offset of a whole curve (1 sigma): Q(h) {} measured, {} per replay; "
+      "P_bottom(h) {} measured, {} per replay\n",
+      offset("curve_offset_Q_measured"), offset("curve_offset_Q_replay"),
+      offset("curve_offset_P_bottom_measured"), offset("curve_offset_P_bottom_replay"));
   for (const auto& res : r.residuals)
     out +=
         fmt::format("  run {}: rms weighted residual {:.3g} over {:g} points, max |dQ|/Q {:.3g}\n",

@@ -6,8 +6,9 @@
 // run (no overweight) is blind to friction, and stiffness is nearly invisible (eps small). Like a
 // DEM replay it is deterministic per parameter point but noisy between points: each sample carries
 // AR(1) noise seeded by a hash of the parameters and the condition (and a salt, so "measured" runs
-// are an independent realisation). It honours ReplayStop, counts its calls, and can be told to
-// fail.
+// are an independent realisation), and optionally a packing's offset of the whole curve (a relative
+// shift of every sample, `curve_noise` its standard deviation), the DEM's dominant noise. It
+// honours ReplayStop, counts its calls, and can be told to fail.
 #pragma once
 
 #include <atomic>
@@ -35,6 +36,7 @@ class ToyReplay : public ReplayModel {
   double beta = 0.6;
   double eps = 0.002;
   double rel_noise = 0.02;
+  double curve_noise = 0;
   double dt_s = 0.01;
   double fill_mm = 150;
   std::function<bool(double friction, int call)> fails;  // optional failure rule
@@ -59,10 +61,11 @@ class ToyReplay : public ReplayModel {
     const int call = ++calls_;
     if (fails && fails(mu, call)) throw RunError(fmt::format("toy replay blew up at mu = {}", mu));
     const Experiment& e = condition.experiment;
-    std::string key =
-        fmt::format("{:.17g} {:.17g} {:.17g} {}", mu, young, condition.overweight_g, salt_);
+    std::string key = fmt::format("{:.17g} {:.17g} {:.17g} {} {}", mu, young,
+                                  condition.overweight_g, salt_, condition.repeat);
     std::mt19937_64 rng(std::hash<std::string>{}(key));
     std::normal_distribution<double> normal(0.0, 1.0);
+    const double packing = 1 + curve_noise * normal(rng);
     const double q_b = e.beverloo_flow_per_s();
     const double lambda_mm = e.silo.diameter_mm / (4 * 0.5 * mu);
     const double stiffness = 1 + eps * std::log(young / 70e6);
@@ -75,8 +78,8 @@ class ToyReplay : public ReplayModel {
       noise = phi * noise + std::sqrt(1 - phi * phi) * rel_noise * normal(rng);
       // Start-up over 0.3 s after the plug is pulled; the last 5 mm collapse.
       const double envelope = std::min({1.0, time / 0.3, height / 5.0});
-      const double rate =
-          q_b * (1 + load * std::exp(-height / lambda_mm)) * stiffness * envelope * (1 + noise);
+      const double rate = q_b * (1 + load * std::exp(-height / lambda_mm)) * stiffness * envelope *
+                          (1 + noise) * packing;
       t.push_back(time);
       h.push_back(height);
       q.push_back(rate);
@@ -120,8 +123,9 @@ class ToyReplay : public ReplayModel {
 // A "measured" run: the toy at the truth, another noise realisation, run to the end. The
 // condition (its overweight) is the experiment file's.
 inline Run MeasuredToyRun(const std::string& name, const std::string& experiment_toml,
-                          double friction, double young_Pa, unsigned salt) {
+                          double friction, double young_Pa, unsigned salt, double curve_noise = 0) {
   ToyReplay truth(experiment_toml, friction, young_Pa, salt);
+  truth.curve_noise = curve_noise;
   const Experiment e = ParseExperiment(experiment_toml, name + ".experiment.toml");
   const ReplayCondition c{name, e, e.piston.overweight_g, true};
   Run run = truth.Simulate(c, {}, {}, ReplayStop{0, 0});
