@@ -15,16 +15,15 @@
 // friction makes, so each load is measured and replayed twice.
 // The same calibration through the CLI: bench/calibration/twin_truth.sh.
 //
-// DISABLED: it does not pass. The same calibration through the CLI (bench/calibration/
-// twin_truth.sh, 12:14-12:44 UTC 13 Dec, load 5-9: 112 replays, 1,111 CPU-s, 30 evaluations, 1
-// failed) gave friction 0.450 +- 0.005 and Y = 85.4 +- 3.2 MPa: the friction is 10 reported
-// sigma from the truth, the stiffness ~5. The fit found what the measured runs say within their
-// realisation noise (the two measured repeats at 3.5 g differ by 9 % in mean Q, 2730 / 2981
-// grains/s; 0.05 of friction makes 1-2 %); the reported errors are what is wrong: they count the 20
-// h cells of a curve as independent, but a packing's realisation shifts the whole curve (weighted
-// residuals rms 1.4-3.4, not 1). An honest error needs the curve-level (repeat-to-repeat) spread;
-// by the spread seen (0.2-9 % in mean Q between packings) it would be ~0.05-0.1 with this scene's
-// four runs of ~800 grains through the window (an estimate, not measured). Run it with
+// DISABLED: it fails one criterion, the uncertainty <= 0.05. The same calibration through the CLI
+// (bench/calibration/twin_truth.sh, quiet machine, 13:13-13:23 UTC 13 Dec: 586 s wall, 1,100
+// CPU-s, 120 replays in 32 evaluations, 2 failed) gives friction 0.494 +- 0.077 (0.08 sigma from
+// the truth) and the stiffness at its 50 MPa lower bound, reported as not identifiable there. The
+// error counts a packing's offset of a whole curve (dem_calibration.cpp, CurveOffset): 4.4 % per
+// measured curve, 2.2 % per replay, as the calibration estimated them; before, the cells counted as
+// independent and the same replays gave 0.450 +- 0.005. With four curves of ~800 grains through the
+// window 0.077 is what the data say; 0.05 needs about (0.077 / 0.05)^2 = 2.4x the curves (e.g. five
+// repeats per load), about 25 min on 2 quiet cores by this run's cost (not run). Run it with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
 #include <unistd.h>
