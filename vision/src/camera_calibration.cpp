@@ -114,6 +114,14 @@ struct CornerResidual {
     residual[1] = yd + cy - v;
     return true;
   }
+  // Corner (ix, iy) of a view, as found in its image.
+  static CornerResidual Of(const BoardView& view, const BoardSpec& board, int ix, int iy) {
+    const cv::Point2d found = view.corners[GridIndex(ix, iy, view.grid.width)];
+    const cv::Point2d centre = ImageCentre(view.image_size);
+    return {
+        ix * board.square_mm,         iy * board.square_mm, found.x, found.y, centre.x, centre.y,
+        HalfDiagonal(view.image_size)};
+  }
 };
 
 struct Fit {
@@ -128,8 +136,6 @@ struct Fit {
 // robust_scale_px > 0 under a Cauchy loss of that scale (for finding outliers).
 Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start,
           const std::vector<std::vector<bool>>& excluded, double robust_scale_px = 0) {
-  const cv::Point2d centre = ImageCentre(views.front().image_size);
-  const double half_diag = HalfDiagonal(views.front().image_size);
   ceres::Problem problem;
   Fit fit = std::move(start);
   int residuals = 0;
@@ -139,13 +145,7 @@ Fit Solve(const std::vector<BoardView>& views, const BoardSpec& board, Fit start
       for (int ix = 0; ix < view.grid.width; ++ix) {
         const std::size_t k = GridIndex(ix, iy, view.grid.width);
         if (excluded[v][k]) continue;
-        const CornerResidual r{ix * board.square_mm,
-                               iy * board.square_mm,
-                               view.corners[k].x,
-                               view.corners[k].y,
-                               centre.x,
-                               centre.y,
-                               half_diag};
+        const CornerResidual r = CornerResidual::Of(view, board, ix, iy);
         problem.AddResidualBlock(
             new ceres::AutoDiffCostFunction<CornerResidual, 2, 1, 1, 1, 2>(new CornerResidual(r)),
             robust_scale_px > 0 ? new ceres::CauchyLoss(robust_scale_px) : nullptr, &fit.roll_deg,
@@ -252,8 +252,6 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
   }
 
   // Outliers: corner residuals (Rayleigh-distributed for Gaussian errors: median = 1.1774 sigma).
-  const cv::Point2d centre = ImageCentre(views.front().image_size);
-  const double half_diag = HalfDiagonal(views.front().image_size);
   auto residual_norms = [&](const Fit& fit) {
     std::vector<std::vector<double>> out;
     for (std::size_t v = 0; v < views.size(); ++v) {
@@ -261,14 +259,7 @@ CameraCalibration CalibrateCamera(const std::vector<BoardView>& views, const Boa
       std::vector<double> norms;
       for (int iy = 0; iy < view.grid.height; ++iy)
         for (int ix = 0; ix < view.grid.width; ++ix) {
-          const std::size_t k = GridIndex(ix, iy, view.grid.width);
-          const CornerResidual r{ix * board.square_mm,
-                                 iy * board.square_mm,
-                                 view.corners[k].x,
-                                 view.corners[k].y,
-                                 centre.x,
-                                 centre.y,
-                                 half_diag};
+          const CornerResidual r = CornerResidual::Of(view, board, ix, iy);
           double res[2];
           r(&fit.roll_deg, &fit.k1, &fit.mm_per_px, fit.origin[v].data(), res);
           norms.push_back(std::hypot(res[0], res[1]));
