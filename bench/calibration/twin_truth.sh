@@ -6,6 +6,8 @@
 # repeat k of each load from fill seed 1 + k, 2 replays at a time. The same calibration as
 # tests/calibration/twin_truth_long_test.cpp (which asserts the issue's criteria on it).
 #   bench/calibration/twin_truth.sh [BUILD_DIR] [WORK_DIR]
+# SEEDS="11 12 13 14 15" measures five repeats per load instead of two (the error falls as the
+# square root of the curves; the cost grows with them).
 # Prints the calibration's summary; the timings are in WORK_DIR/time.txt (wall and CPU seconds).
 set -euo pipefail
 here="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -16,7 +18,7 @@ mkdir -p "$work"
 cp "$here/data_samples/scenes/forced_experiment.toml" "$work/"
 measured=()
 for ow in 3.5 7; do
-  for seed in 11 12; do
+  for seed in ${SEEDS:-11 12}; do
     sed -e "s/^seed = 1$/seed = $seed/" -e "s/^overweight_g = .*/overweight_g = $ow/" \
       "$here/data_samples/scenes/calib_forced.toml" > "$work/truth_ow${ow}_s$seed.toml"
     grep -q "^seed = $seed$" "$work/truth_ow${ow}_s$seed.toml"
