@@ -31,6 +31,7 @@ struct CalibrateArgs {
   std::string residuals = "Q";
   unsigned jobs = 2;
   int max_iterations = 12;
+  int replicate_designs = 2;
   std::size_t cells = 20;
   std::optional<double> t_begin, t_end, h_low, h_high;
   double transient = 0.15;
@@ -49,6 +50,7 @@ int RunCalibrate(const CalibrateArgs& a) {
   options.parameters = calib::ParseParameters(a.fit, a.bounds, model, a.start);
   options.jobs = a.jobs;
   options.max_iterations = a.max_iterations;
+  options.replicate_designs = a.replicate_designs;
   options.cache_file = a.cache.empty() ? a.output + ".cache.jsonl" : a.cache;
   options.residuals.h_cells = a.cells;
   options.residuals.use_Q_of_h = a.residuals.find('Q') != std::string::npos;
@@ -99,6 +101,11 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
   cmd.add_option("-j,--jobs", a->jobs, "replays run in parallel")->check(CLI::Range(1, 256));
   cmd.add_option("--max-iterations", a->max_iterations, "Ceres iterations")
       ->check(CLI::Range(1, 1000));
+  cmd.add_option("--replicate-designs", a->replicate_designs,
+                 "at most this many extra response-surface designs at the solution, added while "
+                 "the replays' noise is over a quarter of a parameter's variance")
+      ->check(CLI::Range(0, 8))
+      ->capture_default_str();
   cmd.add_option("--cells", a->cells, "cells of the h grid")->check(CLI::Range(2, 1000));
   cmd.add_option("--t-begin", a->t_begin, "window start, s (replaces the default window)");
   cmd.add_option("--t-end", a->t_end, "window end, s");

@@ -138,7 +138,7 @@ double ToPhysical(const ParameterSpec& p, double u) {
   return p.scale == ParameterScale::kLog ? std::exp(u) : u;
 }
 
-enum class Role { kStart = 0, kTrial = 1, kStencil = 2, kFinal = 3 };
+enum class Role { kStart = 0, kTrial = 1, kStencil = 2, kFinal = 3, kDesign = 4 };
 
 // One parameter point: the replays of every condition and the residuals they give.
 struct PointResult {
@@ -277,7 +277,8 @@ class Evaluator {
     h.add("wall_s", history_wall_, "replay wall time summed over the runs (cached: original)", "s");
     h.add("cached_replays", history_cached_, "replays of this point taken from the cache", "1");
     h.add("failed", history_failed_, "1 if a replay failed or did not cover the window", "1");
-    h.add("role", history_role_, "0 start, 1 trial step, 2 derivative stencil, 3 final", "1");
+    h.add("role", history_role_,
+          "0 start, 1 trial step, 2 derivative stencil, 3 final, 4 response-surface design", "1");
     return h;
   }
 
@@ -505,21 +506,34 @@ class IterationCounter : public ceres::IterationCallback {
   const std::vector<double>& noise_;
 };
 
-// A packing shifts a whole curve: two replays from different packings differ in Q(h) (and
-// P_bottom(h)) mostly by a common relative offset of a few per cent, far beyond the cells' own
-// scatter, and so does a measured run from the packing the experiment happened to have. Cells
-// taken as independent average that offset away, and the error comes out several times too small
-// (0.450 +- 0.005 for a truth of 0.5 on the twin). So each curve carries a common mode: a relative
-// offset epsilon of all its cells, whose direction in the weighted residuals is
-// w_j = d r_j / d epsilon = mean_j / error_j.
+// A realisation shifts a whole curve: two replays differ in Q(h) (and P_bottom(h)) mostly by a
+// common relative offset of a few per cent, far beyond the cells' own scatter, and so does a
+// measured run. On the forced twin scene one replay's mean Q and mean P_bottom over the window
+// scatter by 2 % each, uncorrelated (r = -0.01 and 0.03 at the two loads, 339 replays), and a
+// replay from the same packing at nearby parameters is no closer (0.3 %): the flow is chaotic, so
+// the offset is the realisation's, not the packing's. Cells taken as independent average that
+// offset away, and the error comes out several times too small (0.450 +- 0.005 for a truth of
+// 0.5 on the twin). So each curve carries common modes: a relative offset epsilon of all its
+// cells, whose direction in the weighted residuals is w_j = d r_j / d epsilon = mean_j / error_j,
+// and, since a realisation's slow fluctuations also tilt and bend a curve over the window (on the
+// twin, Q's tilt and bend scatter by 2.8 and 3.4 % against the 1.8 % its cells' own noise would
+// give them), the same with a relative change linear and quadratic along the window (Legendre
+// P1, P2 over the cells): w_j P_k(x_j).
+constexpr int kCurveModes = 3;
+constexpr const char* kCurveModeName[kCurveModes] = {"offset", "tilt", "bend"};
 struct CurveOffset {
   std::size_t target = 0;             // the measured run
   std::size_t offset = 0, count = 0;  // its residuals
   int kind = 0;                       // 0: Q(h), 1: P_bottom(h)
-  Eigen::VectorXd w;
-  // The variance the cells' independent replay noise alone gives the fitted epsilon, so that it is
-  // not counted twice: sum_j w_j^2 v_j^2 / (w^T w)^2.
-  double independent_var = 0;
+  Eigen::MatrixXd modes;              // count x kCurveModes: w_j P_k(x_j)
+  // Least squares of a misfit on the modes: amplitudes = projector * misfit.
+  Eigen::MatrixXd projector;  // kCurveModes x count
+  // The variance the cells' independent replay noise alone gives each fitted amplitude, so that
+  // it is not counted twice: diag(P diag(v^2) P^T).
+  Eigen::VectorXd independent_var;
+  // The leverage of each cell on the modes (the hat matrix' diagonal): the share of its
+  // independent noise the modes absorb.
+  Eigen::VectorXd leverage;
 };
 constexpr int kCurveKinds = 2;
 constexpr const char* kCurveKindName[kCurveKinds] = {"Q", "P_bottom"};
@@ -528,18 +542,30 @@ constexpr const char* kCurveKindName[kCurveKinds] = {"Q", "P_bottom"};
 // repeats' spread, at least what the twin's own packings give) and one replay's (the scatter of
 // the replays about the response surface, beyond the cells' independent noise).
 struct OffsetVariances {
-  std::array<double, kCurveKinds> measured{};
-  std::array<double, kCurveKinds> replay{};
+  // Per kind and mode (offset, tilt, bend), relative, squared; a measured run's tilt and bend are
+  // taken to be the replays' (its repeats estimate only the offset).
+  std::array<std::array<double, kCurveModes>, kCurveKinds> measured{};
+  std::array<std::array<double, kCurveModes>, kCurveKinds> replay{};
+  // The cells' own noise as the replays scatter, over what their samples' scatter says (squared):
+  // a sliding-window Q is correlated over more samples than a cell holds, so its cells' errors
+  // from the scatter within them come out ~3x too small on the forced twin, while the spiky
+  // P_bottom's come out too large. Applied to the measured cells too: the same estimate made them.
+  std::array<double, kCurveKinds> cell_scale_sq{1.0, 1.0};
 };
 
-// A local model of every residual, r(u) = a + G (u - u0) + diagonal curvature, fitted by least
-// squares to the successful replays within one stencil step of u0.
+// A local model of every residual, r(u) = a + G (u - u0) + a full quadratic (the curvatures and
+// the cross terms), fitted by least squares to the distinct successful replays within one stencil
+// step of u0. Each replay is an independent realisation (a DEM replay is chaotic: two replays from
+// one packing at nearby parameters differ as much as two packings do), so the more replays the box
+// holds, the less of their noise is left in a and G.
 struct ResponseSurface {
   Eigen::VectorXd a;                // residuals at u0
   Eigen::MatrixXd G;                // m x n, per unit of u
-  Eigen::MatrixXd information;      // G^T G less the part the replay noise in G contributes
-  Eigen::MatrixXd raw_information;  // G^T G as fitted, the noise's part included
-  Eigen::MatrixXd meat;             // G^T V G, V the variance of a
+  Eigen::MatrixXd information;      // G^T W G less the part the replay noise in G contributes
+  Eigen::MatrixXd raw_information;  // G^T W G as fitted, the noise's part included
+  Eigen::MatrixXd meat;             // G^T W V W G, V the variance of a
+  Eigen::MatrixXd replay_meat;      // the replays' part of the meat (the rest is the measurement's)
+  Eigen::MatrixXd W;                // m x m, the inverse covariance of a (GLS weights)
   std::size_t points = 0;
   OffsetVariances offsets;  // the curves' common modes that went into V
 
@@ -559,7 +585,21 @@ struct ResponseSurface {
         pinv += eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() /
                 eig.eigenvalues()(k);
     pinv = res.asDiagonal() * pinv * res.asDiagonal();
-    Eigen::VectorXd delta = -pinv * G.transpose() * a;
+    const Eigen::VectorXd gradient = G.transpose() * W * a;  // of half the GLS cost, per unit u
+    Eigen::VectorXd delta = -pinv * gradient;
+    // Along a direction the information leaves undetermined the slope can still say, beyond its
+    // noise (3 sigma, the meat), which way is down: far from the minimum, where a failure boundary
+    // thins the replays, or at a bound. There the step is downhill to the box's edge, not zero.
+    for (Eigen::Index k = 0; k < n; ++k) {
+      if (eig.eigenvalues()(k) > 1) continue;
+      Eigen::VectorXd d = res.asDiagonal() * eig.eigenvectors().col(k);
+      const double slope = d.dot(gradient), noise = std::sqrt(std::max(0.0, d.dot(meat * d)));
+      if (!(std::abs(slope) > 3 * noise)) continue;
+      double reach = 0;
+      for (Eigen::Index i = 0; i < n; ++i)
+        reach = std::max(reach, std::abs(d(i)) / steps[static_cast<std::size_t>(i)]);
+      if (reach > 0) delta -= (slope > 0 ? 1.0 : -1.0) * d / reach;
+    }
     for (Eigen::Index i = 0; i < n; ++i) {
       const auto& p = specs[static_cast<std::size_t>(i)];
       const double s = steps[static_cast<std::size_t>(i)];
@@ -585,59 +625,98 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
     bool inside = static_cast<Eigen::Index>(e.residuals.size()) == m;
     for (std::size_t i = 0; i < u0.size() && inside; ++i)
       inside = std::abs(e.u[i] - u0[i]) <= 1.001 * steps[i];
-    if (inside) near.push_back(&e);
+    // A point met twice (Ceres revisiting it, the design reusing a stencil point) is one replay,
+    // not two realisations.
+    if (inside &&
+        std::none_of(near.begin(), near.end(), [&](const auto* o) { return o->u == e.u; }))
+      near.push_back(&e);
   }
-  // Design in units of the steps, so that X^T X is well scaled: intercept, slopes and the diagonal
-  // curvatures. Without the curvature the intercept of a symmetric stencil would be biased by
-  // (step^2 / 3) r'' — with steps kept above the noise, larger than the error it is meant to have.
-  const Eigen::Index cols = 2 * n + 1;
-  Eigen::MatrixXd X(static_cast<Eigen::Index>(near.size()), cols);
-  Eigen::MatrixXd R(static_cast<Eigen::Index>(near.size()), m);
-  for (std::size_t k = 0; k < near.size(); ++k) {
-    const auto kk = static_cast<Eigen::Index>(k);
-    X(kk, 0) = 1;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double x = (near[k]->u[static_cast<std::size_t>(i)] - u0[static_cast<std::size_t>(i)]) /
-                       steps[static_cast<std::size_t>(i)];
-      X(kk, i + 1) = x;
-      X(kk, n + 1 + i) = x * x;
+  // Design in units of the steps, so that X^T X is well scaled: intercept, slopes, the diagonal
+  // curvatures and (where the replays span them) the cross terms. Without the curvature the
+  // intercept of a symmetric stencil would be biased by (step^2 / 3) r'' — with steps kept above
+  // the noise, larger than the error it is meant to have; without the cross terms a corner of the
+  // box, where friction and stiffness trade, would bend the slopes.
+  const Eigen::Index pairs = n * (n - 1) / 2;
+  auto design_matrix = [&](bool cross) {
+    Eigen::MatrixXd X(static_cast<Eigen::Index>(near.size()), 2 * n + 1 + (cross ? pairs : 0));
+    for (std::size_t k = 0; k < near.size(); ++k) {
+      const auto kk = static_cast<Eigen::Index>(k);
+      Eigen::VectorXd x(n);
+      for (Eigen::Index i = 0; i < n; ++i)
+        x(i) = (near[k]->u[static_cast<std::size_t>(i)] - u0[static_cast<std::size_t>(i)]) /
+               steps[static_cast<std::size_t>(i)];
+      X(kk, 0) = 1;
+      X.block(kk, 1, 1, n) = x.transpose();
+      X.block(kk, n + 1, 1, n) = x.cwiseAbs2().transpose();
+      Eigen::Index c = 2 * n + 1;
+      for (Eigen::Index i = 0; cross && i < n; ++i)
+        for (Eigen::Index j = i + 1; j < n; ++j) X(kk, c++) = x(i) * x(j);
     }
-    for (Eigen::Index j = 0; j < m; ++j) R(kk, j) = near[k]->residuals[static_cast<std::size_t>(j)];
+    return X;
+  };
+  Eigen::MatrixXd R(static_cast<Eigen::Index>(near.size()), m);
+  for (std::size_t k = 0; k < near.size(); ++k)
+    for (Eigen::Index j = 0; j < m; ++j)
+      R(static_cast<Eigen::Index>(k), j) = near[k]->residuals[static_cast<std::size_t>(j)];
+  // The full quadratic where the replays determine it, else the curvatures alone (no corners yet,
+  // or their replays failed).
+  Eigen::MatrixXd X;
+  bool full_rank = false;
+  for (const bool cross : {true, false}) {
+    if (cross && pairs == 0) continue;
+    X = design_matrix(cross);
+    full_rank = X.rows() >= X.cols() &&
+                Eigen::FullPivLU<Eigen::MatrixXd>(X.transpose() * X).rank() == X.cols();
+    if (full_rank) break;
   }
+  const Eigen::Index cols = X.cols();
   ResponseSurface s;
   s.points = near.size();
   Eigen::VectorXd inv_steps(n);
   for (Eigen::Index i = 0; i < n; ++i) inv_steps(i) = 1 / steps[static_cast<std::size_t>(i)];
-  const Eigen::MatrixXd XtX = X.transpose() * X;
-  Eigen::FullPivLU<Eigen::MatrixXd> lu(XtX);
   Eigen::MatrixXd XtX_inv;
-  if (static_cast<Eigen::Index>(near.size()) >= cols && lu.rank() == cols) {
-    XtX_inv = lu.inverse();
+  if (full_rank) {
+    XtX_inv = (X.transpose() * X).inverse();
     const Eigen::MatrixXd B = XtX_inv * X.transpose() * R;  // cols x m
     s.a = B.row(0).transpose();
     s.G = B.middleRows(1, n).transpose() * inv_steps.asDiagonal();
-    // Each replay's common offset is the projection of its misfit to the surface on w; their
-    // scatter (N - cols degrees of freedom per curve), less what the cells' independent noise
-    // gives it, is one replay's offset variance.
+    // Each replay's misfit to the surface, per curve: its projection on w is the replay's common
+    // offset, the rest its cells' own noise. The rest's scatter over what the cells' errors predict
+    // for it (N - cols degrees of freedom per curve) scales the cells' noise; the offsets' scatter,
+    // less what the scaled cell noise gives it, is one replay's offset variance.
     const Eigen::MatrixXd E = R - X * B;
     const double dof = static_cast<double>(static_cast<Eigen::Index>(near.size()) - cols);
-    std::array<double, kCurveKinds> sum{}, count{};
-    for (const auto& c : curves) {
+    std::array<double, kCurveKinds> rest_ss{}, rest_expected{};
+    std::vector<Eigen::VectorXd> amplitude_ss(curves.size(), Eigen::VectorXd::Zero(kCurveModes));
+    for (std::size_t ci = 0; ci < curves.size() && dof > 0; ++ci) {
+      const CurveOffset& c = curves[ci];
       const auto off = static_cast<Eigen::Index>(c.offset),
                  len = static_cast<Eigen::Index>(c.count);
-      const double ww = c.w.squaredNorm();
-      double ss = 0;
       for (Eigen::Index k = 0; k < E.rows(); ++k) {
-        const double eps = E.row(k).segment(off, len).dot(c.w) / ww;
-        ss += eps * eps;
+        const Eigen::VectorXd e = E.row(k).segment(off, len).transpose();
+        const Eigen::VectorXd amplitudes = c.projector * e;
+        amplitude_ss[ci] += amplitudes.cwiseAbs2();
+        rest_ss[c.kind] += (e - c.modes * amplitudes).squaredNorm();
       }
-      if (dof > 0) {
-        sum[c.kind] += ss - dof * c.independent_var;
-        count[c.kind] += dof;
+      for (Eigen::Index j = 0; j < len; ++j) {
+        const double v = noise[static_cast<std::size_t>(off + j)];
+        rest_expected[c.kind] += dof * v * v * (1 - c.leverage(j));
       }
     }
     for (int k = 0; k < kCurveKinds; ++k)
-      s.offsets.replay[k] = count[k] > 0 ? std::max(0.0, sum[k] / count[k]) : 0.0;
+      if (rest_expected[k] > 0) s.offsets.cell_scale_sq[k] = rest_ss[k] / rest_expected[k];
+    std::array<std::array<double, kCurveModes>, kCurveKinds> sum{};
+    std::array<double, kCurveKinds> count{};
+    for (std::size_t ci = 0; ci < curves.size() && dof > 0; ++ci) {
+      const CurveOffset& c = curves[ci];
+      for (int mode = 0; mode < kCurveModes; ++mode)
+        sum[c.kind][mode] += amplitude_ss[ci](mode) -
+                             dof * s.offsets.cell_scale_sq[c.kind] * c.independent_var(mode);
+      count[c.kind] += dof;
+    }
+    for (int k = 0; k < kCurveKinds; ++k)
+      for (int mode = 0; mode < kCurveModes; ++mode)
+        s.offsets.replay[k][mode] = count[k] > 0 ? std::max(0.0, sum[k][mode] / count[k]) : 0.0;
   } else {
     // Not enough distinct replays (failed stencil points): the centre and its differences.
     spdlog::warn("response surface: only {} usable replays near the solution; using the stencil",
@@ -652,34 +731,106 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
   // measured part of the weighted error, sqrt(1 - noise_j^2), is common to all replays.
   const Eigen::MatrixXd slope_cov =
       inv_steps.asDiagonal() * XtX_inv.block(1, 1, n, n) * inv_steps.asDiagonal();
-  s.information = s.G.transpose() * s.G;
-  s.raw_information = s.information;
-  s.meat = Eigen::MatrixXd::Zero(n, n);
-  double noise_sq = 0;
+  // The residuals' covariance in weighted units: each cell's own noise (the measurement's part,
+  // sqrt(1 - noise_j^2), common to all replays; the replays' part as the surface averages it) and
+  // every curve's common offset (the measured run's, and the replays' as averaged). The curves'
+  // common modes: a measured run's packing is taken to vary at least as much as the twin's (its
+  // repeats, when there are any, may say more): a run that is itself an average of repeats is then
+  // given a conservative error.
+  for (int k = 0; k < kCurveKinds; ++k) {
+    s.offsets.measured[k] = s.offsets.replay[k];
+    s.offsets.measured[k][0] = std::max(measured_repeat_var[k], s.offsets.replay[k][0]);
+  }
+  Eigen::MatrixXd V_measured = Eigen::MatrixXd::Zero(m, m);
+  Eigen::MatrixXd V_replay = Eigen::MatrixXd::Zero(m, m);
+  Eigen::MatrixXd slope_noise = Eigen::MatrixXd::Zero(m, m);  // Cov(G_j, G_k) / slope_cov
+  Eigen::VectorXd cell_scale_sq = Eigen::VectorXd::Ones(m);
+  for (const auto& c : curves)
+    cell_scale_sq.segment(static_cast<Eigen::Index>(c.offset), static_cast<Eigen::Index>(c.count))
+        .setConstant(s.offsets.cell_scale_sq[c.kind]);
   for (Eigen::Index j = 0; j < m; ++j) {
     const double v2 = noise[static_cast<std::size_t>(j)] * noise[static_cast<std::size_t>(j)];
-    noise_sq += v2;
-    const double var_a = (1 - v2) + v2 * XtX_inv(0, 0);
-    s.meat += var_a * s.G.row(j).transpose() * s.G.row(j);
+    V_measured(j, j) = cell_scale_sq(j) * (1 - v2);
+    V_replay(j, j) = cell_scale_sq(j) * v2 * XtX_inv(0, 0);
+    slope_noise(j, j) = cell_scale_sq(j) * v2;
   }
-  // The curves' common modes: the measured run's offset is common to every replay, the replays'
-  // is averaged by the surface like their cells' noise. A measured run's packing is taken to vary
-  // at least as much as the twin's (its repeats, when there are any, may say more): a run that is
-  // itself an average of repeats is then given a conservative error.
-  for (int k = 0; k < kCurveKinds; ++k)
-    s.offsets.measured[k] = std::max(measured_repeat_var[k], s.offsets.replay[k]);
   for (const auto& c : curves) {
     const auto off = static_cast<Eigen::Index>(c.offset), len = static_cast<Eigen::Index>(c.count);
-    const Eigen::VectorXd g = s.G.middleRows(off, len).transpose() * c.w;  // d(w^T r)/du
-    const double var_eps = s.offsets.measured[c.kind] + s.offsets.replay[c.kind] * XtX_inv(0, 0);
-    s.meat += var_eps * g * g.transpose();
-    noise_sq += s.offsets.replay[c.kind] * c.w.squaredNorm();  // the offsets' share of Cov(G)
+    for (int mode = 0; mode < kCurveModes; ++mode) {
+      const Eigen::MatrixXd mm = c.modes.col(mode) * c.modes.col(mode).transpose();
+      V_measured.block(off, off, len, len) += s.offsets.measured[c.kind][mode] * mm;
+      V_replay.block(off, off, len, len) += s.offsets.replay[c.kind][mode] * XtX_inv(0, 0) * mm;
+      slope_noise.block(off, off, len, len) += s.offsets.replay[c.kind][mode] * mm;
+    }
   }
-  // E[G^T G] = G0^T G0 + sum_j Cov(G_j): remove the noise's share, keeping the matrix >= 0.
+  // Generalised least squares, W = V^-1: the cells of a curve that move together carry one
+  // offset's worth of information, not their number's; the plain sum of squares would let the
+  // smooth Q(h) cells (small independent errors, a common offset far beyond them) outweigh the
+  // bottom pressure that separates friction from stiffness, and pull the minimum with them.
+  const Eigen::MatrixXd V = V_measured + V_replay;
+  s.W = V.ldlt().solve(Eigen::MatrixXd::Identity(m, m));
+  const Eigen::MatrixXd WG = s.W * s.G;
+  s.information = s.G.transpose() * WG;
+  s.raw_information = s.information;
+  s.meat = WG.transpose() * V * WG;
+  s.replay_meat = WG.transpose() * V_replay * WG;
+  // E[G^T W G] = G0^T W G0 + sum_jk W_jk Cov(G_j, G_k): remove the noise's share, keeping the
+  // matrix >= 0.
+  const double noise_sq = s.W.cwiseProduct(slope_noise).sum();
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(s.information - noise_sq * slope_cov);
   const Eigen::VectorXd clipped = eig.eigenvalues().cwiseMax(0.0);
   s.information = eig.eigenvectors() * clipped.asDiagonal() * eig.eigenvectors().transpose();
   return s;
+}
+
+// The points of a central composite design around u: the centre, +-scale * step along each axis
+// and the 2^n corners, clamped into the bounds (duplicates the clamping makes dropped). The
+// corners let the surface fit the cross terms; a replicate design at another scale adds
+// independent replays inside the same box.
+std::vector<std::vector<double>> CompositeDesign(const std::vector<ParameterSpec>& specs,
+                                                 const std::vector<double>& u,
+                                                 const std::vector<double>& steps, double scale) {
+  const std::size_t n = u.size();
+  std::vector<std::vector<double>> points{u};
+  auto add = [&](std::vector<double> q) {
+    for (std::size_t i = 0; i < n; ++i)
+      q[i] = std::clamp(q[i], ToInternal(specs[i], specs[i].lower),
+                        ToInternal(specs[i], specs[i].upper));
+    if (std::find(points.begin(), points.end(), q) == points.end()) points.push_back(q);
+  };
+  for (std::size_t i = 0; i < n; ++i)
+    for (const double sign : {-1.0, 1.0}) {
+      auto q = u;
+      q[i] += sign * scale * steps[i];
+      add(q);
+    }
+  for (std::size_t corner = 0; n > 1 && corner < (std::size_t{1} << n); ++corner) {
+    auto q = u;
+    for (std::size_t i = 0; i < n; ++i) q[i] += ((corner >> i) & 1 ? 1.0 : -1.0) * scale * steps[i];
+    add(q);
+  }
+  return points;
+}
+
+// The largest share, over the parameters, of a variance that the replays' noise (rather than the
+// measurement's) contributes: H^+ M_replay H^+ against H^+ M H^+, in resolution units.
+double ReplayShareOfVariance(const ResponseSurface& s, const Eigen::VectorXd& resolution) {
+  const Eigen::MatrixXd Hz = resolution.asDiagonal() * s.information * resolution.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hz);
+  const double top = std::max(eig.eigenvalues().maxCoeff(), 0.0);
+  Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(Hz.rows(), Hz.cols());
+  for (Eigen::Index k = 0; k < Hz.rows(); ++k)
+    if (eig.eigenvalues()(k) > 1e-9 * top && eig.eigenvalues()(k) > 0)
+      pinv +=
+          eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() / eig.eigenvalues()(k);
+  const Eigen::MatrixXd full =
+      pinv * (resolution.asDiagonal() * s.meat * resolution.asDiagonal()) * pinv;
+  const Eigen::MatrixXd replay =
+      pinv * (resolution.asDiagonal() * s.replay_meat * resolution.asDiagonal()) * pinv;
+  double share = 0;
+  for (Eigen::Index i = 0; i < Hz.rows(); ++i)
+    if (full(i, i) > 0) share = std::max(share, replay(i, i) / full(i, i));
+  return share;
 }
 
 // The common modes of every measured curve, in the residuals' order (Q(h), h(t), P_bottom(h) per
@@ -695,14 +846,23 @@ std::vector<CurveOffset> CurveOffsets(const std::vector<MeasuredTarget>& targets
     c.offset = offset;
     c.count = measured.mean.size();
     c.kind = kind;
-    c.w.resize(static_cast<Eigen::Index>(c.count));
-    double wv = 0;
-    for (std::size_t j = 0; j < c.count; ++j) {
-      const double w = measured.mean[j] / std::hypot(measured.error[j], sim_err[j]);
-      c.w(static_cast<Eigen::Index>(j)) = w;
-      wv += w * w * noise[offset + j] * noise[offset + j];
+    const auto len = static_cast<Eigen::Index>(c.count);
+    c.modes.resize(len, kCurveModes);
+    Eigen::VectorXd v2(len);
+    for (Eigen::Index j = 0; j < len; ++j) {
+      const auto jj = static_cast<std::size_t>(j);
+      const double w = measured.mean[jj] / std::hypot(measured.error[jj], sim_err[jj]);
+      const double x =
+          len > 1 ? 2.0 * static_cast<double>(j) / static_cast<double>(len - 1) - 1 : 0;
+      c.modes(j, 0) = w;
+      c.modes(j, 1) = w * x;
+      c.modes(j, 2) = w * (1.5 * x * x - 0.5);
+      v2(j) = noise[offset + jj] * noise[offset + jj];
     }
-    c.independent_var = wv / (c.w.squaredNorm() * c.w.squaredNorm());
+    const Eigen::MatrixXd MtM = c.modes.transpose() * c.modes;
+    c.projector = MtM.ldlt().solve(c.modes.transpose());
+    c.independent_var = (c.projector * v2.asDiagonal() * c.projector.transpose()).diagonal();
+    c.leverage = (c.modes * c.projector).diagonal();
     curves.push_back(std::move(c));
   };
   for (std::size_t t = 0; t < targets.size(); ++t) {
@@ -857,36 +1017,75 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     throw RunError(fmt::format("Ceres found no usable solution: {}", summary.message));
 
   // Response-surface polish. Ceres walked on single replays, and its last point can sit on a
-  // replay's noise; a local linear response surface fitted to every replay within one stencil step
-  // averages that noise out, and its Gauss-Newton minimum (least squares, no robust loss) is the
-  // answer. A few rounds, each re-centred where the previous one pointed, at most a step away.
+  // replay's noise; a local quadratic response surface fitted to every replay within a box around
+  // the current point averages that noise out, and its generalised-least-squares minimum (no robust
+  // loss) is the answer. Each round evaluates a composite design in the box (centre, axes, corners)
+  // and moves at most a box's half-width; once the minimum stays put, replicate designs at smaller
+  // scales add replays inside the box until the replays' noise is at most `max_replay_share` of a
+  // parameter's variance (or `replicate_designs` were added): with one replay per coefficient it
+  // is as large as the measurement's own.
+  // The box's half-width is the stencil's step, but at least the parameter's resolution: far from
+  // the minimum a stencil shrinks its steps (the slope is strong there), and a box that small
+  // would see nothing but the replays' common offsets, which the stencil's noise estimate (the
+  // cells' own scatter) does not count.
+  Eigen::VectorXd resolution(static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i)
+    resolution(static_cast<Eigen::Index>(i)) = options.parameters[i].resolution;
+  constexpr std::array<double, 4> kDesignScales = {1.0, 0.5, 0.75, 0.25};
+  callback.Prepare(true, Role::kFinal);  // a stencil Jacobian: the surface's fallback
+  if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
+  std::vector<double> box = callback.steps();
+  for (std::size_t i = 0; i < n; ++i)
+    box[i] = std::min(std::max(box[i], options.parameters[i].resolution),
+                      std::max(options.parameters[i].max_step, box[i]));
   ResponseSurface surface;
-  for (int round = 0; round < 4; ++round) {
-    callback.Prepare(true, Role::kFinal);
-    if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
-    surface = FitResponseSurface(evaluator.evaluated(), u, callback.steps(), noise, curves,
-                                 measured_repeat_var, callback);
-    const Eigen::VectorXd delta = surface.Step(options.parameters, u, callback.steps());
+  double replay_share = 1;
+  int replicates = 0, designs = 0;
+  for (int round = 0; round < 6 + options.replicate_designs; ++round) {
+    const double scale = kDesignScales[static_cast<std::size_t>(replicates) % kDesignScales.size()];
+    evaluator.Evaluate(CompositeDesign(options.parameters, u, box, scale), Role::kDesign);
+    ++designs;
+    surface = FitResponseSurface(evaluator.evaluated(), u, box, noise, curves, measured_repeat_var,
+                                 callback);
+    const Eigen::VectorXd delta = surface.Step(options.parameters, u, box);
     bool converged = true;
     for (std::size_t i = 0; i < n; ++i) {
-      converged =
-          converged && std::abs(delta(static_cast<Eigen::Index>(i))) < 0.2 * callback.steps()[i];
+      converged = converged && std::abs(delta(static_cast<Eigen::Index>(i))) < 0.2 * box[i];
       u[i] += delta(static_cast<Eigen::Index>(i));
     }
     surface.Shift(delta);
-    if (converged) break;
+    replay_share = ReplayShareOfVariance(surface, resolution);
+    spdlog::info(
+        "response surface over {} replays: {}; the replays' share of the variance {:.0f} %",
+        surface.points, evaluator.Describe([&] {
+          std::vector<double> v;
+          for (std::size_t i = 0; i < n; ++i) v.push_back(ToPhysical(options.parameters[i], u[i]));
+          return v;
+        }()),
+        100 * replay_share);
+    if (!converged) {
+      replicates = 0;  // moved: a fresh design around the new point
+      continue;
+    }
+    if (replay_share <= options.max_replay_share || replicates >= options.replicate_designs) break;
+    ++replicates;
   }
-  callback.Prepare(false, Role::kFinal);  // the answer itself, replayed for the per-run report
-  if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
+  // The answer itself, replayed for the per-run report; where that replay fails (a stochastic model
+  // near a failure boundary can), the report is the response surface's prediction there instead.
+  callback.Prepare(false, Role::kFinal);
+  const bool final_replayed = callback.ok();
+  if (!final_replayed)
+    spdlog::warn("the replay at the answer failed ({}); the fit per run is the response surface's",
+                 callback.centre().error);
+  auto final_residual = [&](std::size_t i) {
+    return final_replayed ? callback.residual(i) : surface.a(static_cast<Eigen::Index>(i));
+  };
 
   // Uncertainty: the surface's minimum moves with the measured noise (common to every replay) and
   // with the replay noise left after averaging; sandwich H^-1 (G^T V G) H^-1 with H the
   // noise-corrected information G^T G.
   // Identifiability in coordinates scaled by each parameter's resolution (1 = the uncertainty at
   // which the parameter stops being useful): a direction whose 1 sigma exceeds 1 is flat.
-  Eigen::VectorXd resolution(static_cast<Eigen::Index>(n));
-  for (std::size_t i = 0; i < n; ++i)
-    resolution(static_cast<Eigen::Index>(i)) = options.parameters[i].resolution;
   const Eigen::MatrixXd Hz =
       resolution.asDiagonal() * surface.information * resolution.asDiagonal();
   const Eigen::MatrixXd Mz = resolution.asDiagonal() * surface.meat * resolution.asDiagonal();
@@ -1022,15 +1221,21 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     rr.run = t.run;
     rr.n_points = static_cast<double>(count);
     double ss = 0;
-    for (std::size_t i = offset; i < offset + count; ++i)
-      ss += callback.residual(i) * callback.residual(i);
+    for (std::size_t i = offset; i < offset + count; ++i) ss += std::pow(final_residual(i), 2);
     final_cost += 0.5 * ss;
     rr.rms = std::sqrt(ss / static_cast<double>(count));
-    const CellMeans sim =
-        MeansOverCells(callback.centre().replays[c], t.h_bottom_mm, t.h_top_mm, t.h_cell_mm.size());
-    for (std::size_t k = 0; k < sim.mean.size(); ++k)
-      rr.max_rel =
-          std::max(rr.max_rel, std::abs(sim.mean[k] - t.measured.mean[k]) / t.measured.mean[k]);
+    if (final_replayed) {
+      const CellMeans sim = MeansOverCells(callback.centre().replays[c], t.h_bottom_mm, t.h_top_mm,
+                                           t.h_cell_mm.size());
+      for (std::size_t k = 0; k < sim.mean.size(); ++k)
+        rr.max_rel =
+            std::max(rr.max_rel, std::abs(sim.mean[k] - t.measured.mean[k]) / t.measured.mean[k]);
+    } else if (options.residuals.use_Q_of_h) {  // Q(h) leads the run's residuals
+      for (std::size_t k = 0; k < t.h_cell_mm.size(); ++k)
+        rr.max_rel = std::max(rr.max_rel, std::abs(final_residual(offset + k)) *
+                                              std::hypot(t.measured.error[k], t.sim_Q_err[k]) /
+                                              t.measured.mean[k]);
+    }
     result.residuals.push_back(rr);
     offset += count;
     std::string file = "measured_" + t.run + "_experiment.toml";
@@ -1057,19 +1262,27 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   result.numbers["ceres_iterations"] = static_cast<double>(summary.iterations.size());
   result.numbers["residuals"] = static_cast<double>(m);
   for (int k = 0; k < kCurveKinds; ++k) {
-    result.numbers[fmt::format("curve_offset_{}_measured", kCurveKindName[k])] =
-        std::sqrt(surface.offsets.measured[k]);
-    result.numbers[fmt::format("curve_offset_{}_replay", kCurveKindName[k])] =
-        std::sqrt(surface.offsets.replay[k]);
+    for (int mode = 0; mode < kCurveModes; ++mode) {
+      result.numbers[fmt::format("curve_{}_{}_measured", kCurveModeName[mode], kCurveKindName[k])] =
+          std::sqrt(surface.offsets.measured[k][mode]);
+      result.numbers[fmt::format("curve_{}_{}_replay", kCurveModeName[mode], kCurveKindName[k])] =
+          std::sqrt(surface.offsets.replay[k][mode]);
+    }
+    result.numbers[fmt::format("cell_noise_scale_{}", kCurveKindName[k])] =
+        std::sqrt(surface.offsets.cell_scale_sq[k]);
   }
   const auto snr = callback.signal_to_noise();
   for (std::size_t i = 0; i < n; ++i) {
     result.numbers["derivative_step_" + names[i]] = callback.steps()[i];
     result.numbers["derivative_signal_to_noise_" + names[i]] = snr[i];
+    result.numbers["surface_box_" + names[i]] = box[i];
   }
   result.numbers["smallest_eigenvalue_scaled"] = lambda(0);
   result.numbers["largest_eigenvalue_scaled"] = lambda_max;
   result.numbers["surface_points"] = static_cast<double>(surface.points);
+  result.numbers["surface_designs"] = static_cast<double>(designs);
+  result.numbers["final_point_replayed"] = final_replayed ? 1.0 : 0.0;
+  result.numbers["replay_share_of_variance"] = replay_share;
   result.info["ceres_message"] = summary.message;
   result.info["ceres_termination"] = ceres::TerminationTypeToString(summary.termination_type);
   result.info["derivatives"] = fmt::format(
@@ -1098,10 +1311,21 @@ std::string Summarize(const CalibrationResult& r) {
     return it == r.numbers.end() ? std::string("-") : fmt::format("{:.2g} %", 100 * it->second);
   };
   out += fmt::format(
-      "  a packing's offset of a whole curve (1 sigma): Q(h) {} measured, {} per replay; "
-      "P_bottom(h) {} measured, {} per replay\n",
+      "  a realisation's offset of a whole curve (1 sigma): Q(h) {} measured, {} per replay; "
+      "P_bottom(h) {} measured, {} per replay; its tilt and bend per replay: Q(h) {} and {}, "
+      "P_bottom(h) {} and {}\n",
       offset("curve_offset_Q_measured"), offset("curve_offset_Q_replay"),
-      offset("curve_offset_P_bottom_measured"), offset("curve_offset_P_bottom_replay"));
+      offset("curve_offset_P_bottom_measured"), offset("curve_offset_P_bottom_replay"),
+      offset("curve_tilt_Q_replay"), offset("curve_bend_Q_replay"),
+      offset("curve_tilt_P_bottom_replay"), offset("curve_bend_P_bottom_replay"));
+  auto scale = [&](const std::string& key) -> std::string {
+    const auto it = r.numbers.find(key);
+    return it == r.numbers.end() ? std::string("-") : fmt::format("{:.2g}x", it->second);
+  };
+  out += fmt::format(
+      "  the cells' own noise as the replays scatter, against their samples' scatter: Q(h) {}, "
+      "P_bottom(h) {}\n",
+      scale("cell_noise_scale_Q"), scale("cell_noise_scale_P_bottom"));
   for (const auto& res : r.residuals)
     out +=
         fmt::format("  run {}: rms weighted residual {:.3g} over {:g} points, max |dQ|/Q {:.3g}\n",
@@ -1112,10 +1336,11 @@ std::string Summarize(const CalibrationResult& r) {
   };
   out += fmt::format(
       "  cost {:.4g} (start {:.4g}); {:g} evaluations, {:g} replays run ({:.3g} s each on "
-      "average), {:g} failed, {:g} Ceres iterations, response surface over {:g} replays\n",
+      "average), {:g} failed, {:g} Ceres iterations, response surface over {:g} replays ({:g} "
+      "designs; the replays' noise {:.0f} % of the largest variance)\n",
       num("final_cost"), num("start_cost"), num("evaluations"), num("replays_run"),
       num("mean_replay_wall_s"), num("failed_evaluations"), num("ceres_iterations"),
-      num("surface_points"));
+      num("surface_points"), num("surface_designs"), 100 * num("replay_share_of_variance"));
   return out;
 }
 

@@ -37,14 +37,15 @@ class ToyReplay : public ReplayModel {
   double eps = 0.002;
   double rel_noise = 0.02;
   double curve_noise = 0;
+  double noise_phi = 0.5;  // the samples' AR(1) coefficient: near 1, noise slower than a cell
   double dt_s = 0.01;
   double fill_mm = 150;
   std::function<bool(double friction, int call)> fails;  // optional failure rule
 
   const Experiment& experiment() const override { return experiment_; }
   std::string identity() const override {
-    return fmt::format("toy v1 beta {} eps {} noise {} dt {} fill {} salt {}", beta, eps, rel_noise,
-                       dt_s, fill_mm, salt_);
+    return fmt::format("toy v1 beta {} eps {} noise {} phi {} dt {} fill {} salt {}", beta, eps,
+                       rel_noise, noise_phi, dt_s, fill_mm, salt_);
   }
   bool has_parameter(const std::string& name) const override {
     return name == "friction" || name == "young_modulus_Pa";
@@ -72,7 +73,7 @@ class ToyReplay : public ReplayModel {
     const double load = beta * condition.overweight_g / 100.0;
     std::vector<double> t, h, q;
     double height = fill_mm, noise = 0, time = 0;
-    const double phi = 0.5;
+    const double phi = noise_phi;
     while (height > 0 && height >= stop.h_below_mm &&
            (stop.max_time_s <= 0 || time <= stop.max_time_s)) {
       noise = phi * noise + std::sqrt(1 - phi * phi) * rel_noise * normal(rng);
@@ -123,9 +124,11 @@ class ToyReplay : public ReplayModel {
 // A "measured" run: the toy at the truth, another noise realisation, run to the end. The
 // condition (its overweight) is the experiment file's.
 inline Run MeasuredToyRun(const std::string& name, const std::string& experiment_toml,
-                          double friction, double young_Pa, unsigned salt, double curve_noise = 0) {
+                          double friction, double young_Pa, unsigned salt, double curve_noise = 0,
+                          double noise_phi = 0.5) {
   ToyReplay truth(experiment_toml, friction, young_Pa, salt);
   truth.curve_noise = curve_noise;
+  truth.noise_phi = noise_phi;
   const Experiment e = ParseExperiment(experiment_toml, name + ".experiment.toml");
   const ReplayCondition c{name, e, e.piston.overweight_g, true};
   Run run = truth.Simulate(c, {}, {}, ReplayStop{0, 0});

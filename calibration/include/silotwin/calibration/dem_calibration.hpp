@@ -14,10 +14,15 @@
 // - each replay stops as soon as the window is covered (ReplayStop), and every replay goes into a
 //   persistent cache (evaluation_cache.hpp) that a restarted calibration reuses;
 // - Ceres (Levenberg-Marquardt, bounds) drives the search over thin per-observation residuals fed
-// by
-//   an EvaluationCallback; each observation has a Huber loss at `huber_sigmas` standard errors, so
-//   a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
-//   fitted as least squares;
+//   by an EvaluationCallback; each observation has a Huber loss at `huber_sigmas` standard errors,
+//   so a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
+//   fitted as least squares; the search stops once a step gains less than the replay noise;
+// - the answer is the minimum of a local quadratic response surface (cross terms included) fitted
+//   to every replay within one derivative step: a composite design (centre, axes, corners) around
+//   the current point each round, then replicate designs at smaller scales until the replays' own
+//   noise is at most `max_replay_share` of a parameter's variance (a DEM replay is chaotic, so
+//   every replay is an independent realisation, and one replay per coefficient would leave as much
+//   noise in the surface as the measurement has);
 // - identifiability comes from the eigen-decomposition of the response surface's J^T J in
 //   coordinates scaled by each parameter's resolution: a parameter whose standard error exceeds its
 //   resolution (or that lies along such a flat direction) is reported as not identifiable, with
@@ -74,6 +79,10 @@ struct CalibrationOptions {
   std::filesystem::path cache_file;  // empty: in memory only
   double huber_sigmas = 3.0;
   double min_signal_to_noise = 3.0;
+  // The polish's replicate designs (see Calibrate): added while the replays' noise is more than
+  // `max_replay_share` of a parameter's variance, at most `replicate_designs` of them.
+  int replicate_designs = 2;
+  double max_replay_share = 0.25;
 };
 
 CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measured,
