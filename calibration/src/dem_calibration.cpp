@@ -589,16 +589,15 @@ struct ResponseSurface {
     Eigen::VectorXd delta = -pinv * gradient;
     // Along a direction the information leaves undetermined the slope can still say, beyond its
     // noise (3 sigma, the meat), which way is down: far from the minimum, where a failure boundary
-    // thins the replays, or at a bound. There the step is downhill to the box's edge, not zero.
+    // thins the replays, or at a bound. There the step is the Newton step of the curvature as
+    // fitted (the noise's part kept: it only shortens the step), within the box.
     for (Eigen::Index k = 0; k < n; ++k) {
       if (eig.eigenvalues()(k) > 1) continue;
-      Eigen::VectorXd d = res.asDiagonal() * eig.eigenvectors().col(k);
+      const Eigen::VectorXd d = res.asDiagonal() * eig.eigenvectors().col(k);
       const double slope = d.dot(gradient), noise = std::sqrt(std::max(0.0, d.dot(meat * d)));
-      if (!(std::abs(slope) > 3 * noise)) continue;
-      double reach = 0;
-      for (Eigen::Index i = 0; i < n; ++i)
-        reach = std::max(reach, std::abs(d(i)) / steps[static_cast<std::size_t>(i)]);
-      if (reach > 0) delta -= (slope > 0 ? 1.0 : -1.0) * d / reach;
+      const double curvature = d.dot(raw_information * d);
+      if (!(std::abs(slope) > 3 * noise) || !(curvature > 0)) continue;
+      delta -= slope / curvature * d;
     }
     for (Eigen::Index i = 0; i < n; ++i) {
       const auto& p = specs[static_cast<std::size_t>(i)];
