@@ -15,15 +15,16 @@
 // friction makes, so each load is measured and replayed twice.
 // The same calibration through the CLI: bench/calibration/twin_truth.sh.
 //
-// DISABLED: it fails one criterion, the uncertainty <= 0.05. The same calibration through the CLI
-// (bench/calibration/twin_truth.sh, quiet machine, 13:13-13:23 UTC 13 Dec: 586 s wall, 1,100
-// CPU-s, 120 replays in 32 evaluations, 2 failed) gives friction 0.494 +- 0.077 (0.08 sigma from
-// the truth) and the stiffness at its 50 MPa lower bound, reported as not identifiable there. The
-// error counts a packing's offset of a whole curve (dem_calibration.cpp, CurveOffset): 4.4 % per
-// measured curve, 2.2 % per replay, as the calibration estimated them; before, the cells counted as
-// independent and the same replays gave 0.450 +- 0.005. With four curves of ~800 grains through the
-// window 0.077 is what the data say; 0.05 needs about (0.077 / 0.05)^2 = 2.4x the curves (e.g. five
-// repeats per load), about 25 min on 2 quiet cores by this run's cost (not run). Run it with
+// DISABLED: it fails the criterion on the friction's uncertainty. Figures in bench/README.md
+// ("What the replays' noise really is"). The last session's run of this calibration gave friction
+// 0.494 +- 0.077 (586 s, 120 replays) under an error model that took a replay's Q cells as 3x
+// more precise than replays show and the curves' shapes as information. With the cells' noise
+// scaled from the replays' scatter and each curve's offset, tilt and bend in a generalised least
+// squares (dem_calibration.cpp), friction and stiffness are left on a ridge the data do not pin to
+// the resolution: three repeats per load (six curves) end "not determined" along +0.66 friction
+// +0.75 ln Y (friction 0.39, Y 53 MPa; 1,297 s without a cache for the first such run). Passing
+// needs the ridge broken (the stiffness known from elsewhere, a third load, an observable that sees
+// the stiffness alone), not more of these replays. Run it with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
 #include <unistd.h>
