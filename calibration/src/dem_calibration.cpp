@@ -811,6 +811,12 @@ std::vector<std::vector<double>> CompositeDesign(const std::vector<ParameterSpec
   return points;
 }
 
+// A direction of an information matrix with information at all: the errors invert the
+// information along such directions only.
+bool IsInformative(double eigenvalue, double largest) {
+  return eigenvalue > 1e-9 * largest && eigenvalue > 0;
+}
+
 // The largest share, over the parameters, of a variance that the replays' noise (rather than the
 // measurement's) contributes: H^+ M_replay H^+ against H^+ M H^+, in resolution units.
 double ReplayShareOfVariance(const ResponseSurface& s, const Eigen::VectorXd& resolution) {
@@ -819,7 +825,7 @@ double ReplayShareOfVariance(const ResponseSurface& s, const Eigen::VectorXd& re
   const double top = std::max(eig.eigenvalues().maxCoeff(), 0.0);
   Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(Hz.rows(), Hz.cols());
   for (Eigen::Index k = 0; k < Hz.rows(); ++k)
-    if (eig.eigenvalues()(k) > 1e-9 * top && eig.eigenvalues()(k) > 0)
+    if (IsInformative(eig.eigenvalues()(k), top))
       pinv +=
           eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() / eig.eigenvalues()(k);
   const Eigen::MatrixXd full =
@@ -1098,7 +1104,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   std::vector<bool> informative(n), determined(n);
   for (Eigen::Index k = 0; k < N; ++k) {
     const auto kk = static_cast<std::size_t>(k);
-    informative[kk] = lambda(k) > 1e-9 * lambda_max && lambda(k) > 0;
+    informative[kk] = IsInformative(lambda(k), lambda_max);
     determined[kk] = lambda(k) > 1;
     const Eigen::MatrixXd outer = V.col(k) * V.col(k).transpose() / lambda(k);
     if (informative[kk]) Hz_pinv += outer;
