@@ -18,12 +18,15 @@
 //   so a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
 //   fitted as least squares; the search stops once a step gains less than the replay noise;
 // - the answer is the minimum of a local quadratic response surface (cross terms included) fitted
-//   to every replay within one derivative step: a composite design (centre, axes, corners) around
-//   the current point each round, then replicate designs at smaller scales until the replays' own
-//   noise is at most `max_replay_share` of a parameter's variance (a DEM replay is chaotic, so
-//   every replay is an independent realisation, and one replay per coefficient would leave as much
-//   noise in the surface as the measurement has);
-// - identifiability comes from the eigen-decomposition of the response surface's J^T J in
+//   to every replay in a box (a derivative step, at least the parameter's resolution): a composite
+//   design (centre, axes, corners) around the current point each round, then replicate designs at
+//   smaller scales until the replays' own noise is at most `max_replay_share` of a parameter's
+//   variance (a DEM replay is chaotic, so every replay is an independent realisation, and one
+//   replay per coefficient would leave as much noise in the surface as the measurement has);
+// - the residuals' covariance is what the replays' scatter about the surface shows: the cells'
+//   noise scaled to it, and each curve's offset, tilt and bend; the surface is minimised and its
+//   errors propagated by generalised least squares with it (dem_calibration.cpp, CurveOffset);
+// - identifiability comes from the eigen-decomposition of the response surface's J^T W J in
 //   coordinates scaled by each parameter's resolution: a parameter whose standard error exceeds its
 //   resolution (or that lies along such a flat direction) is reported as not identifiable, with
 //   the direction; every error is marginal over the undetermined directions (their spread the
