@@ -137,6 +137,12 @@ double ToInternal(const ParameterSpec& p, double theta) {
 double ToPhysical(const ParameterSpec& p, double u) {
   return p.scale == ParameterScale::kLog ? std::exp(u) : u;
 }
+std::vector<double> ToPhysical(const std::vector<ParameterSpec>& specs,
+                               const std::vector<double>& u) {
+  std::vector<double> values;
+  for (std::size_t i = 0; i < specs.size(); ++i) values.push_back(ToPhysical(specs[i], u[i]));
+  return values;
+}
 
 enum class Role { kStart = 0, kTrial = 1, kStencil = 2, kFinal = 3, kDesign = 4 };
 
@@ -172,10 +178,8 @@ class Evaluator {
     std::vector<Task> tasks;
     for (std::size_t p = 0; p < points_u.size(); ++p)
       for (std::size_t c = 0; c < conditions; ++c) tasks.push_back({p, c});
-    std::vector<std::vector<double>> values(points_u.size());
-    for (std::size_t p = 0; p < points_u.size(); ++p)
-      for (std::size_t i = 0; i < names_.size(); ++i)
-        values[p].push_back(ToPhysical(options_.parameters[i], points_u[p][i]));
+    std::vector<std::vector<double>> values;
+    for (const auto& point : points_u) values.push_back(ToPhysical(options_.parameters, point));
 
     struct TaskResult {
       std::optional<Run> run;
@@ -538,9 +542,9 @@ struct CurveOffset {
 constexpr int kCurveKinds = 2;
 constexpr const char* kCurveKindName[kCurveKinds] = {"Q", "P_bottom"};
 
-// Relative offset variances of a curve per kind: what one measured run's packing gives (its
-// repeats' spread, at least what the twin's own packings give) and one replay's (the scatter of
-// the replays about the response surface, beyond the cells' independent noise).
+// The variances of a curve's common modes per kind: what one measured run's realisation gives
+// (its repeats' spread, at least what the twin's own replays give) and one replay's (the scatter
+// of the replays about the response surface, beyond the cells' own noise).
 struct OffsetVariances {
   // Per kind and mode (offset, tilt, bend), relative, squared; a measured run's tilt and bend are
   // taken to be the replays' (its repeats estimate only the offset).
@@ -554,10 +558,10 @@ struct OffsetVariances {
 };
 
 // A local model of every residual, r(u) = a + G (u - u0) + a full quadratic (the curvatures and
-// the cross terms), fitted by least squares to the distinct successful replays within one stencil
-// step of u0. Each replay is an independent realisation (a DEM replay is chaotic: two replays from
-// one packing at nearby parameters differ as much as two packings do), so the more replays the box
-// holds, the less of their noise is left in a and G.
+// the cross terms), fitted by least squares to the distinct successful replays within the box
+// around u0 (half-widths `steps`). Each replay is an independent realisation (a DEM replay is
+// chaotic: two replays from one packing at nearby parameters differ as much as two packings do), so
+// the more replays the box holds, the less of their noise is left in a and G.
 struct ResponseSurface {
   Eigen::VectorXd a;                // residuals at u0
   Eigen::MatrixXd G;                // m x n, per unit of u
@@ -732,8 +736,8 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
       inv_steps.asDiagonal() * XtX_inv.block(1, 1, n, n) * inv_steps.asDiagonal();
   // The residuals' covariance in weighted units: each cell's own noise (the measurement's part,
   // sqrt(1 - noise_j^2), common to all replays; the replays' part as the surface averages it) and
-  // every curve's common offset (the measured run's, and the replays' as averaged). The curves'
-  // common modes: a measured run's packing is taken to vary at least as much as the twin's (its
+  // every curve's common modes (the measured run's, and the replays' as averaged). A measured
+  // run's offset is taken to vary at least as much as the twin's (its
   // repeats, when there are any, may say more): a run that is itself an average of repeats is then
   // given a conservative error.
   for (int k = 0; k < kCurveKinds; ++k) {
@@ -817,17 +821,24 @@ bool IsInformative(double eigenvalue, double largest) {
   return eigenvalue > 1e-9 * largest && eigenvalue > 0;
 }
 
+// The information's pseudo-inverse over its informative directions.
+Eigen::MatrixXd InformativePseudoInverse(
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>& eig) {
+  const Eigen::VectorXd& lambda = eig.eigenvalues();
+  const double top = std::max(lambda.maxCoeff(), 0.0);
+  Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(lambda.size(), lambda.size());
+  for (Eigen::Index k = 0; k < lambda.size(); ++k)
+    if (IsInformative(lambda(k), top))
+      pinv += eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() / lambda(k);
+  return pinv;
+}
+
 // The largest share, over the parameters, of a variance that the replays' noise (rather than the
 // measurement's) contributes: H^+ M_replay H^+ against H^+ M H^+, in resolution units.
 double ReplayShareOfVariance(const ResponseSurface& s, const Eigen::VectorXd& resolution) {
   const Eigen::MatrixXd Hz = resolution.asDiagonal() * s.information * resolution.asDiagonal();
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hz);
-  const double top = std::max(eig.eigenvalues().maxCoeff(), 0.0);
-  Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(Hz.rows(), Hz.cols());
-  for (Eigen::Index k = 0; k < Hz.rows(); ++k)
-    if (IsInformative(eig.eigenvalues()(k), top))
-      pinv +=
-          eig.eigenvectors().col(k) * eig.eigenvectors().col(k).transpose() / eig.eigenvalues()(k);
+  const Eigen::MatrixXd pinv =
+      InformativePseudoInverse(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Hz));
   const Eigen::MatrixXd full =
       pinv * (resolution.asDiagonal() * s.meat * resolution.asDiagonal()) * pinv;
   const Eigen::MatrixXd replay =
@@ -1041,8 +1052,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   if (!callback.ok()) throw RunError(fmt::format("the final point: {}", callback.centre().error));
   std::vector<double> box = callback.steps();
   for (std::size_t i = 0; i < n; ++i)
-    box[i] = std::min(std::max(box[i], options.parameters[i].resolution),
-                      std::max(options.parameters[i].max_step, box[i]));
+    box[i] = std::max(box[i],
+                      std::min(options.parameters[i].resolution, options.parameters[i].max_step));
   ResponseSurface surface;
   double replay_share = 1;
   int replicates = 0, designs = 0;
@@ -1062,12 +1073,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     replay_share = ReplayShareOfVariance(surface, resolution);
     spdlog::info(
         "response surface over {} replays: {}; the replays' share of the variance {:.0f} %",
-        surface.points, evaluator.Describe([&] {
-          std::vector<double> v;
-          for (std::size_t i = 0; i < n; ++i) v.push_back(ToPhysical(options.parameters[i], u[i]));
-          return v;
-        }()),
-        100 * replay_share);
+        surface.points, evaluator.Describe(ToPhysical(options.parameters, u)), 100 * replay_share);
     if (!converged) {
       replicates = 0;  // moved: a fresh design around the new point
       continue;
@@ -1100,14 +1106,12 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   const double lambda_max = std::max(lambda.maxCoeff(), 0.0);
   const auto N = static_cast<Eigen::Index>(n);
   // Directions with information at all, and those determined to better than one resolution unit.
-  Eigen::MatrixXd Hz_pinv = Eigen::MatrixXd::Zero(N, N);
+  const Eigen::MatrixXd Hz_pinv = InformativePseudoInverse(eig);
   std::vector<bool> informative(n), determined(n);
   for (Eigen::Index k = 0; k < N; ++k) {
     const auto kk = static_cast<std::size_t>(k);
     informative[kk] = IsInformative(lambda(k), lambda_max);
     determined[kk] = lambda(k) > 1;
-    const Eigen::MatrixXd outer = V.col(k) * V.col(k).transpose() / lambda(k);
-    if (informative[kk]) Hz_pinv += outer;
   }
   const Eigen::MatrixXd cov_z = Hz_pinv * Mz * Hz_pinv;
   // The error of every parameter is marginal over the directions the data leave undetermined: a
