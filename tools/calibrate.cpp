@@ -62,7 +62,17 @@ int RunCalibrate(const CalibrateArgs& a) {
   w.h_high_mm = a.h_high;
   w.transient_fraction = a.transient;
 
+  const auto fitted = [&](const std::string& name) {
+    for (const auto& spec : options.parameters)
+      if (spec.name == name) return true;
+    return false;
+  };
+  const bool walls_follow = scene.material.wall_friction_follows_friction && fitted("friction") &&
+                            !fitted("wall_friction");
+  if (walls_follow)
+    spdlog::info("{} gives no wall_friction: the fitted friction is the walls' too", a.scene);
   CalibrationResult result = calib::Calibrate(model, measured, options);
+  if (walls_follow) result.info["wall_friction"] = "the fitted friction (the scene gives none)";
   const Provenance p = Provenance::Current();
   result.info["tool_version"] = p.tool_version;
   result.info["command_line"] = p.command_line;

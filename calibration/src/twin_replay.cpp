@@ -1,5 +1,6 @@
 #include "silotwin/calibration/twin_replay.hpp"
 
+#include <algorithm>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -52,6 +53,9 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
                          std::span<const double> values, const ReplayStop& stop) const {
   twin::Scene s = scene_;
   for (std::size_t i = 0; i < names.size(); ++i) *MaterialField(s, names[i]) = values[i];
+  if (s.material.wall_friction_follows_friction &&
+      std::find(names.begin(), names.end(), "wall_friction") == names.end())
+    s.material.wall_friction = s.material.friction;
   s.piston.present = condition.piston_present;
   s.piston.overweight_g = condition.overweight_g;
   s.fill.seed += static_cast<std::uint64_t>(condition.repeat);  // its own packing

@@ -1,7 +1,8 @@
 // TwinReplay, the ReplayModel over the real silo twin, on a scene small enough for every build
 // (a few hundred grains, 0.12 s of forced discharge): replays run concurrently are the replays run
-// one after the other, bit for bit; a replay stops once its window is covered; a replay the twin
-// cannot finish is an error the calibration can record, not a crash.
+// one after the other, bit for bit; a replay stops once its window is covered; a friction moves the
+// walls' too where the scene gives them none; a replay the twin cannot finish is an error the
+// calibration can record, not a crash.
 #include "silotwin/calibration/twin_replay.hpp"
 
 #include <gtest/gtest.h>
@@ -137,6 +138,33 @@ TEST_F(TwinReplayTest, ARepeatIsReplayedFromItsOwnPacking) {
   EXPECT_NE(r0.at("h_mm").values, r1.at("h_mm").values);
   EXPECT_EQ(r0.find("W_D_W"), nullptr);
   EXPECT_NE(r0.find("P_bottom_Pa"), nullptr);
+}
+
+// A scene without wall_friction has one friction for both contacts: a replay at friction 0.3 is
+// the scene with 0.3 against grains and walls, bit for bit, and so is the calibrated scene it
+// writes. A scene that gives its wall friction keeps it.
+TEST_F(TwinReplayTest, AFrictionWithoutAWallFrictionOfItsOwnMovesTheWallsToo) {
+  const twin::Scene scene = LoadTestScene();
+  ASSERT_TRUE(scene.material.wall_friction_follows_friction);
+  const std::vector<std::string> names = {"friction"};
+  const std::vector<double> values = {0.3};
+  const ReplayCondition condition = Condition(scene, 10);
+  const silotwin::Run tied =
+      TwinReplay(scene, dir_ / "work").Simulate(condition, names, values, {});
+  twin::Scene both = scene;
+  both.material.friction = both.material.wall_friction = 0.3;
+  ExpectBitEqual(tied, TwinReplay(both, dir_ / "both").Simulate(condition, {}, {}, {}));
+  twin::Scene pinned = scene;
+  pinned.material.wall_friction_follows_friction = false;
+  const silotwin::Run own = TwinReplay(pinned, dir_ / "own").Simulate(condition, names, values, {});
+  EXPECT_NE(own.at("h_mm").values, tied.at("h_mm").values);
+
+  std::ofstream(dir_ / "calibrated.toml")
+      << TwinReplay(scene, dir_ / "work").SceneWith(names, values);
+  const twin::Scene calibrated = twin::LoadScene(dir_ / "calibrated.toml");
+  EXPECT_EQ(calibrated.material.friction, 0.3);
+  EXPECT_EQ(calibrated.material.wall_friction, 0.3);
+  EXPECT_TRUE(calibrated.material.wall_friction_follows_friction);
 }
 
 TEST_F(TwinReplayTest, AReplayTheTwinCannotFinishIsARunError) {

@@ -84,6 +84,9 @@ TEST_F(SceneTest, ReadsValuesAndDerivesCounts) {
   EXPECT_EQ(s.experiment.silo.orifice_mm, 6.0);
   EXPECT_EQ(s.material.young_modulus_Pa, 70e6);
   EXPECT_EQ(s.material.wall_friction, 0.5);  // defaults to the grain friction
+  EXPECT_TRUE(s.material.wall_friction_follows_friction);
+  EXPECT_FALSE(Parse(Edit("friction = 0.5", "friction = 0.5\nwall_friction = 0.5"))
+                   .material.wall_friction_follows_friction);
   EXPECT_EQ(s.material.rolling_friction, 0.0);
   EXPECT_EQ(*s.time_step.fraction_of_limit, 0.2);
   EXPECT_FALSE(s.time_step.step_s);

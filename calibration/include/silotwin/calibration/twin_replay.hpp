@@ -8,7 +8,9 @@
 // duration_s: a replay may flow slower than the measured run), or by the scene's own stop rule,
 // whichever comes first. Snapshots are off, and so are the energy tallies (a replay reads Q, h and
 // P_bottom). Repeat k of a condition (ReplayCondition::repeat) is replayed from fill seed + k: the
-// measured repeats should come from other seeds.
+// measured repeats should come from other seeds. A scene that gives no wall_friction has one
+// friction for grain-grain and grain-wall contacts, and a replay at another friction moves both
+// (unless wall_friction is fitted too); the calibrated scene keeps it that way.
 // Safe for concurrent calls: each writes its own scratch file; twin::Simulate keeps no shared
 // mutable state (tested: two concurrent replays equal two sequential ones bit for bit).
 #pragma once

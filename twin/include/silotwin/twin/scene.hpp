@@ -8,8 +8,8 @@
 // "<file>: [<table>] <key>: <rule>". Values are kept in the file's units; SI helpers are methods.
 //
 //   experiment = "experiment.toml"
-//   [material]   young_modulus_Pa, poisson_ratio, restitution, friction, wall_friction,
-//                rolling_friction (optional, 0 = off)
+//   [material]   young_modulus_Pa, poisson_ratio, restitution, friction, wall_friction (optional:
+//                else the friction's, and follows it), rolling_friction (optional, 0 = off)
 //   [time_step]  step_s  |  fraction_of_limit      (exactly one), allow_above_limit = false
 //   [fill]       height_mm | grains (else the experiment's fill_height_mm), size_distribution,
 //                size_spread, seed, settle_ke_per_grain_J, packing (an "x y z r" file),
@@ -34,8 +34,11 @@ struct MaterialSettings {
   double young_modulus_Pa = 70e6;
   double poisson_ratio = 0.25;
   double restitution = 0.95;
-  double friction = 0.5;          // grain-grain Coulomb coefficient
-  double wall_friction = 0.5;     // grain-wall (tube, base, plug, piston)
+  double friction = 0.5;       // grain-grain Coulomb coefficient
+  double wall_friction = 0.5;  // grain-wall (tube, base, plug, piston)
+  // A scene without wall_friction has one friction for both contacts: whatever changes the
+  // friction (a calibration, say) changes the wall's with it.
+  bool wall_friction_follows_friction = true;
   double rolling_friction = 0.0;  // constant directional torque coefficient; 0 = model off
 };
 
