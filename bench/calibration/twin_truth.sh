@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Synthetic truth on the real twin, end to end through the CLI: the twin "measures" the forced
-# scene data_samples/scenes/calib_forced.toml at its truth (friction 0.5, Y = 70 MPa) at two
-# overweights (3.5 g and 7 g), two repeats each from other packings (fill seeds 11 and 12), then
-# `silotwin calibrate` fits friction and stiffness from friction 0.3 and a 3x stiffness, replaying
-# repeat k of each load from fill seed 1 + k, 2 replays at a time. The same calibration as
-# tests/calibration/twin_truth_long_test.cpp (which asserts the criteria on it).
+# scene data_samples/scenes/calib_forced.toml at its truth (friction 0.5 for grains and walls alike,
+# Y = 70 MPa) at two overweights (3.5 g and 7 g), two repeats each from other packings (fill seeds
+# 11 and 12), then `silotwin calibrate` fits friction and stiffness from friction 0.3 and a 3x
+# stiffness, replaying repeat k of each load from fill seed 1 + k, 2 replays at a time. The same
+# calibration as tests/calibration/twin_truth_long_test.cpp (which asserts the criteria).
 #   bench/calibration/twin_truth.sh [BUILD_DIR] [WORK_DIR]
 # SEEDS="11 12 13 14 15" measures five repeats per load instead of two (the error falls as the
 # square root of the curves; the cost grows with them).

@@ -1054,6 +1054,15 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   for (std::size_t i = 0; i < n; ++i)
     box[i] = std::max(box[i],
                       std::min(options.parameters[i].resolution, options.parameters[i].max_step));
+  // The surface is fitted to every replay within twice the box, not the design's points alone:
+  // nine points (fewer where the bounds clamp them) leave a six-coefficient quadratic per cell
+  // little to average, and its minimum follows the replays' noise. On the twin (216 cached
+  // replays of one calibration, offline) boxes one step apart put the minimum at friction
+  // 0.48-0.56; twice the box, at 0.485-0.49 from every centre. Where the quadratic fits the
+  // wider region less well, the replays' scatter about it grows, and so does the error.
+  constexpr double kSurfaceReach = 2;
+  std::vector<double> region = box;
+  for (double& x : region) x *= kSurfaceReach;
   ResponseSurface surface;
   double replay_share = 1;
   int replicates = 0, designs = 0;
@@ -1061,8 +1070,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     const double scale = kDesignScales[static_cast<std::size_t>(replicates) % kDesignScales.size()];
     evaluator.Evaluate(CompositeDesign(options.parameters, u, box, scale), Role::kDesign);
     ++designs;
-    surface = FitResponseSurface(evaluator.evaluated(), u, box, noise, curves, measured_repeat_var,
-                                 callback);
+    surface = FitResponseSurface(evaluator.evaluated(), u, region, noise, curves,
+                                 measured_repeat_var, callback);
     const Eigen::VectorXd delta = surface.Step(options.parameters, u, box);
     bool converged = true;
     for (std::size_t i = 0; i < n; ++i) {

@@ -15,16 +15,15 @@
 // friction makes, so each load is measured and replayed twice.
 // The same calibration through the CLI: bench/calibration/twin_truth.sh.
 //
-// DISABLED: it fails the criterion on the friction's uncertainty. Figures in bench/README.md
-// ("What the replays' noise really is"). The last session's run of this calibration gave friction
-// 0.494 +- 0.077 (586 s, 120 replays) under an error model that took a replay's Q cells as 3x
-// more precise than replays show and the curves' shapes as information. With the cells' noise
-// scaled from the replays' scatter and each curve's offset, tilt and bend in a generalised least
-// squares (dem_calibration.cpp), friction and stiffness are left on a ridge the data do not pin to
-// the resolution: three repeats per load (six curves) end "not determined" along +0.66 friction
-// +0.75 ln Y (friction 0.39, Y 53 MPa; 1,297 s without a cache for the first such run). Passing
-// needs the ridge broken (the stiffness known from elsewhere, a third load, an observable that sees
-// the stiffness alone), not more of these replays. Run it with
+// DISABLED: it does not meet the criteria yet. The scene now has one friction for grains and walls
+// (no wall_friction: with the walls held at 0.5 the grain friction above 0.5 left the curves flat).
+// The replays then hold the friction: offline, one quadratic over a run's replays (216, 156) with
+// the cells' covariance from their scatter gives 0.485 (+-0.015) for seeds 11, 12, 0.490 for
+// 13, 14. The calibration's polish fits its surface to the last boxes' 18-29 points and ends on the
+// ridge the bottom pressure leaves (friction and ln Y rising together): 0.576 +- 0.045 (1,217 s,
+// 216 replays), or, fitted over twice the box, "not determined" along +0.67 friction +0.74 ln Y
+// (954 s, 164 replays). Figures in bench/README.md ("One friction for grains and walls"). Run it
+// with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
 #include <unistd.h>
