@@ -22,8 +22,9 @@
 // 13, 14. The calibration's polish fits its surface to the last boxes' 18-29 points and ends on the
 // ridge the bottom pressure leaves (friction and ln Y rising together): 0.576 +- 0.045 (1,217 s,
 // 216 replays), or, fitted over twice the box, "not determined" along +0.67 friction +0.74 ln Y
-// (954 s, 164 replays). Figures in bench/README.md ("One friction for grains and walls"). Run it
-// with
+// (954 s, 164 replays). The same code on seeds 13, 14 meets the criteria (0.522 +- 0.029, Y 79 +-
+// 28 MPa, 1,367 s): one realisation of two, so the seeds stay as chosen and the test disabled.
+// Figures in bench/README.md ("One friction for grains and walls"). Run it with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
 #include <unistd.h>
