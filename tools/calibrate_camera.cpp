@@ -12,6 +12,7 @@
 #include "commands.hpp"
 #include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 #include "silotwin/vision/camera_calibration.hpp"
 #include "silotwin/vision/video_source.hpp"
 
@@ -34,9 +35,8 @@ bool IsImageFile(const std::filesystem::path& p) {
 // The views of one input: a PNG/TIFF image, a folder of them, or every Nth frame of a video.
 void AddViews(const std::filesystem::path& input, const vision::BoardSpec& board, int every,
               std::vector<vision::BoardView>& views) {
-  if (IsImageFile(input) && !std::filesystem::is_directory(input)) {
-    if (!std::filesystem::exists(input))
-      throw InputError(fmt::format("{}: no such image file", input.string()));
+  if (IsImageFile(input) && !IsDirectory(input)) {
+    if (!PathExists(input)) throw InputError(fmt::format("{}: no such image file", input.string()));
     const cv::Mat gray = cv::imread(input.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
     if (gray.empty())
       throw InputError(
@@ -45,7 +45,7 @@ void AddViews(const std::filesystem::path& input, const vision::BoardSpec& board
     return;
   }
   const auto source = vision::VideoSource::Open(input, 25.0);
-  const bool folder = std::filesystem::is_directory(input);
+  const bool folder = IsDirectory(input);
   const int step = folder ? 1 : every;  // an image folder: every image is a view
   vision::Frame frame;
   while (source->Read(frame))

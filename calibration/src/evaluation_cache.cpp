@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 
 namespace silotwin::calib {
 
@@ -30,7 +31,7 @@ std::uint64_t Fnv1a(const std::string& text, std::uint64_t seed) {
 }  // namespace
 
 EvaluationCache::EvaluationCache(std::filesystem::path file) : file_(std::move(file)) {
-  if (file_.empty() || !std::filesystem::exists(file_)) return;
+  if (file_.empty() || !PathExists(file_)) return;
   std::ifstream in(file_);
   if (!in) throw InputError(fmt::format("{}: cannot read the evaluation cache", file_.string()));
   std::string line;

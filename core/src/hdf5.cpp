@@ -4,6 +4,7 @@
 
 #include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 
 namespace silotwin::h5 {
 
@@ -332,8 +333,7 @@ H5File H5File::Create(const std::filesystem::path& path) {
 
 H5File H5File::Open(const std::filesystem::path& path) {
   SilenceThisThread();
-  if (!std::filesystem::exists(path))
-    throw InputError(fmt::format("{}: no such file", path.string()));
+  if (!PathExists(path)) throw InputError(fmt::format("{}: no such file", path.string()));
   if (H5Fis_hdf5(path.c_str()) <= 0)
     throw InputError(fmt::format("{}: not an HDF5 file", path.string()));
   H5File f;

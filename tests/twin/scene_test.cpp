@@ -4,6 +4,7 @@
 
 #include <fstream>
 #include <regex>
+#include <string>
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/twin/scene.hpp"
@@ -125,6 +126,12 @@ TEST_F(SceneTest, UnforcedDefaultsToEmptyRule) {
 TEST_F(SceneTest, RejectsMissingExperiment) {
   ExpectError(Edit("exp.toml", "nothere.toml"), {"scene.toml", "experiment", "file not found"});
   ExpectError(Edit("experiment = \"exp.toml\"", ""), {"scene.toml", "experiment", "missing"});
+  // A name the system refuses to look up (a component over NAME_MAX) is a missing file too, not an
+  // exception from std::filesystem that the command would report as an internal error.
+  ExpectError(Edit("exp.toml", std::string(300, 'a') + ".toml"),
+              {"scene.toml", "experiment", "file not found"});
+  ExpectError(Edit("height_mm = 30.0", "packing = \"" + std::string(300, 'p') + "\""),
+              {"[fill] packing", "not found"});
 }
 
 TEST_F(SceneTest, RejectsUnknownKeys) {

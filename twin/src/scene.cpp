@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 #include "silotwin/core/toml_reader.hpp"
 
 namespace silotwin::twin {
@@ -96,7 +97,7 @@ FillSettings ReadFill(const TomlSection& root, const std::filesystem::path& base
   f.settle_max_s = t->number_or("settle_max_s", 2.0, {Positive()});
   if (packing) {
     f.packing = Resolve(base_dir, *packing);
-    if (!std::filesystem::is_regular_file(*f.packing))
+    if (!IsRegularFile(*f.packing))
       t->fail("packing", fmt::format("file not found: {}", f.packing->string()));
     const std::string unit = t->choice("packing_unit", {"m", "mm"}, std::string("m"));
     f.packing_unit_m = unit == "mm" ? 1e-3 : 1.0;
@@ -212,7 +213,7 @@ Scene ParseScene(std::string text, std::string source_name, const std::filesyste
       root.optional_string("name").value_or(std::filesystem::path(source_name).stem().string());
 
   s.experiment_path = Resolve(base_dir, root.string("experiment"));
-  if (!std::filesystem::is_regular_file(s.experiment_path))
+  if (!IsRegularFile(s.experiment_path))
     root.fail("experiment", fmt::format("file not found: {}", s.experiment_path.string()));
   s.experiment = LoadExperiment(s.experiment_path);
 

@@ -12,6 +12,7 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/hdf5.hpp"
+#include "silotwin/core/paths.hpp"
 #include "silotwin/core/progress.hpp"
 #include "silotwin/core/timeseries.hpp"
 #include "silotwin/core/toml_reader.hpp"
@@ -436,7 +437,7 @@ class Simulation {
 
 void Simulation::start_fresh() {
   const std::filesystem::path file = packing_file();
-  if (std::filesystem::exists(file)) {
+  if (PathExists(file)) {
     const h5::H5File f = h5::H5File::Open(file);
     const auto key = f.root().string_attr("key");
     if (key && *key == PackingKeyText(s_, dt_)) {
@@ -835,7 +836,7 @@ void Simulation::save_resume(const std::filesystem::path& file) const {
 
 void Simulation::load_resume() {
   const std::filesystem::path file = ResumeFileFor(o_.output);
-  if (!std::filesystem::exists(file))
+  if (!PathExists(file))
     throw InputError(fmt::format("--resume: {} not found (no interrupted run of {} to resume)",
                                  file.string(), o_.output.string()));
   const h5::H5File f = h5::H5File::Open(file);

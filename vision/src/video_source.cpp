@@ -11,6 +11,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 
 namespace silotwin::vision {
 
@@ -29,7 +30,7 @@ class VideoFile final : public VideoSource {
  public:
   VideoFile(const std::filesystem::path& path, std::optional<double> fps_fallback) {
     path_ = path;
-    if (!std::filesystem::is_regular_file(path))
+    if (!IsRegularFile(path))
       throw InputError(fmt::format("{}: no such video file", path.string()));
     if (std::filesystem::file_size(path) == 0)
       throw InputError(fmt::format("{}: empty file (0 bytes), not a video", path.string()));
@@ -174,8 +175,7 @@ class ImageSequence final : public VideoSource {
 
 std::unique_ptr<VideoSource> VideoSource::Open(const std::filesystem::path& path,
                                                std::optional<double> fps_fallback) {
-  if (std::filesystem::is_directory(path))
-    return std::make_unique<ImageSequence>(path, fps_fallback);
+  if (IsDirectory(path)) return std::make_unique<ImageSequence>(path, fps_fallback);
   return std::make_unique<VideoFile>(path, fps_fallback);
 }
 

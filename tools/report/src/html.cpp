@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 #include "silotwin/core/timeseries.hpp"
 #include "silotwin/core/version.hpp"
 #include "silotwin/report/report.hpp"
@@ -414,7 +415,7 @@ std::filesystem::path FindPlotlyJs(const std::optional<std::filesystem::path>& e
                            "plotly-basic.min.js");
   }
   for (const auto& c : candidates)
-    if (std::filesystem::is_regular_file(c)) return c;
+    if (IsRegularFile(c)) return c;
   std::vector<std::string> names;
   for (const auto& c : candidates) names.push_back(c.string());
   throw RunError(fmt::format(

@@ -8,6 +8,7 @@
 #include <toml++/toml.h>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/paths.hpp"
 #include "silotwin/report/sha256.hpp"
 
 namespace silotwin::report {
@@ -117,7 +118,7 @@ ReportInputs LoadReportInputs(const ReportRequest& request) {
   in.request = request;
   std::set<std::filesystem::path> seen;
   auto add_file = [&](const std::filesystem::path& path, const std::string& role) {
-    if (!std::filesystem::is_regular_file(path))
+    if (!IsRegularFile(path))
       throw InputError(fmt::format("{}: no such file (given as {})", path.string(), role));
     const auto canonical = std::filesystem::weakly_canonical(path);
     if (!seen.insert(canonical).second)
