@@ -766,6 +766,19 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
       slope_noise.block(off, off, len, len) += s.offsets.replay[c.kind][mode] * mm;
     }
   }
+  // A parameter moves a whole curve smoothly in h: its slopes are projected on the curve's modes
+  // (offset, tilt, bend), so that each of the twenty cells' own replay noise does not enter
+  // G^T W G on its own. Fitted cell by cell, that noise made up 62 % of the friction's G^T W G
+  // and 40 % of the stiffness's (the twin, seeds 11 and 12, every replay in the surface), and the
+  // noise correction below left too little to resolve friction from stiffness; projected, 12 %
+  // and 15 %.
+  for (const auto& c : curves) {
+    const auto off = static_cast<Eigen::Index>(c.offset), len = static_cast<Eigen::Index>(c.count);
+    const Eigen::MatrixXd hat = c.modes * c.projector;
+    s.G.middleRows(off, len) = hat * s.G.middleRows(off, len);
+    slope_noise.block(off, off, len, len) =
+        hat * slope_noise.block(off, off, len, len) * hat.transpose();
+  }
   // Generalised least squares, W = V^-1: the cells of a curve that move together carry one
   // offset's worth of information, not their number's; the plain sum of squares would let the
   // smooth Q(h) cells (small independent errors, a common offset far beyond them) outweigh the

@@ -18,8 +18,9 @@
 //   so a glitch in a measured curve pulls linearly, not quadratically, while Gaussian scatter is
 //   fitted as least squares; the search stops once a step gains less than the replay noise;
 // - the answer is the minimum of a local quadratic response surface (cross terms included) fitted
-//   to every replay in a box (a derivative step, at least the parameter's resolution): a composite
-//   design (centre, axes, corners) around the current point each round, then replicate designs at
+//   to every replay within twice a box (a derivative step, at least the parameter's resolution),
+//   its slopes smooth in h (each curve's offset, tilt and bend): a composite design (centre, axes,
+//   corners) in the box around the current point each round, then replicate designs at
 //   smaller scales until the replays' own noise is at most `max_replay_share` of a parameter's
 //   variance (a DEM replay is chaotic, so every replay is an independent realisation, and one
 //   replay per coefficient would leave as much noise in the surface as the measurement has);
