@@ -15,15 +15,12 @@
 // friction makes, so each load is measured and replayed twice.
 // The same calibration through the CLI: bench/calibration/twin_truth.sh.
 //
-// DISABLED: it does not meet the criteria yet. The scene now has one friction for grains and walls
-// (no wall_friction: with the walls held at 0.5 the grain friction above 0.5 left the curves flat).
-// The replays then hold the friction: offline, one quadratic over a run's replays (216, 156) with
-// the cells' covariance from their scatter gives 0.485 (+-0.015) for seeds 11, 12, 0.490 for
-// 13, 14. The calibration's polish fits its surface to the last boxes' 18-29 points and ends on the
-// ridge the bottom pressure leaves (friction and ln Y rising together): 0.576 +- 0.045 (1,217 s,
-// 216 replays), or, fitted over twice the box, "not determined" along +0.67 friction +0.74 ln Y
-// (954 s, 164 replays). The same code on seeds 13, 14 meets the criteria (0.522 +- 0.029, Y 79 +-
-// 28 MPa, 1,367 s): one realisation of two, so the seeds stay as chosen and the test disabled.
+// DISABLED: it misses the criteria by a hair. With one friction for grains and walls (no
+// wall_friction) and each curve's surface slopes projected on its offset, tilt and bend, seeds
+// 11, 12 give friction 0.467 +- 0.051 and Y 61 +- 22 MPa (1,193 s, 216 replays of 10.8 s): the
+// truth within its error, the error 0.001 above the bar, because these two repeats differ by 6 %
+// in mean Q and the measured curves' offset is taken from them. Seeds 13, 14 give 0.489 +- 0.028,
+// Y 72 +- 18 MPa. The seeds stay as chosen.
 // Figures in bench/README.md ("One friction for grains and walls"). Run it with
 //   build/tests/calibration_twin_long_tests --gtest_also_run_disabled_tests
 #include <gtest/gtest.h>
