@@ -1,8 +1,11 @@
 // silotwin calibrate --measured RUN.h5... --scene SCENE.toml --fit friction,young -o CALIB.h5:
 // fits the twin's material parameters to measured runs with Ceres
 // (calibration/dem_calibration.hpp).
+#include <algorithm>
 #include <memory>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -62,13 +65,10 @@ int RunCalibrate(const CalibrateArgs& a) {
   w.h_high_mm = a.h_high;
   w.transient_fraction = a.transient;
 
-  const auto fitted = [&](const std::string& name) {
-    for (const auto& spec : options.parameters)
-      if (spec.name == name) return true;
-    return false;
-  };
-  const bool walls_follow = scene.material.wall_friction_follows_friction && fitted("friction") &&
-                            !fitted("wall_friction");
+  std::vector<std::string> names;
+  for (const auto& spec : options.parameters) names.push_back(spec.name);
+  const bool walls_follow = std::find(names.begin(), names.end(), "friction") != names.end() &&
+                            model.WallFrictionFollows(names);
   if (walls_follow)
     spdlog::info("{} gives no wall_friction: the fitted friction is the walls' too", a.scene);
   CalibrationResult result = calib::Calibrate(model, measured, options);

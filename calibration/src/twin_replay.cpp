@@ -49,13 +49,16 @@ double TwinReplay::parameter_value(const std::string& name) const {
   return *field;
 }
 
+bool TwinReplay::WallFrictionFollows(std::span<const std::string> names) const {
+  return scene_.material.wall_friction_follows_friction &&
+         std::find(names.begin(), names.end(), "wall_friction") == names.end();
+}
+
 Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::string> names,
                          std::span<const double> values, const ReplayStop& stop) const {
   twin::Scene s = scene_;
   for (std::size_t i = 0; i < names.size(); ++i) *MaterialField(s, names[i]) = values[i];
-  if (s.material.wall_friction_follows_friction &&
-      std::find(names.begin(), names.end(), "wall_friction") == names.end())
-    s.material.wall_friction = s.material.friction;
+  if (WallFrictionFollows(names)) s.material.wall_friction = s.material.friction;
   s.piston.present = condition.piston_present;
   s.piston.overweight_g = condition.overweight_g;
   s.fill.seed += static_cast<std::uint64_t>(condition.repeat);  // its own packing

@@ -34,6 +34,9 @@ class TwinReplay : public ReplayModel {
   double parameter_value(const std::string& name) const override;
   Run Simulate(const ReplayCondition& condition, std::span<const std::string> names,
                std::span<const double> values, const ReplayStop& stop) const override;
+  // Whether a replay that sets `names` moves the walls' friction with the grains': the scene gives
+  // no wall_friction and `names` do not set it.
+  bool WallFrictionFollows(std::span<const std::string> names) const;
   // The scene text with [material] values replaced (comments are not kept).
   std::string SceneWith(std::span<const std::string> names,
                         std::span<const double> values) const override;
