@@ -91,7 +91,9 @@ int RunCalibrate(const CalibrateArgs& a) {
 
 CommandRunner SetupCalibrate(CLI::App& cmd) {
   auto a = std::make_shared<CalibrateArgs>();
-  cmd.add_option("--measured", a->measured, "measured runs (.h5); every run in them is fitted")
+  cmd.add_option("--measured", a->measured,
+                 "measured runs (.h5); every run in them is fitted, repeats of one load (same "
+                 "experiment and overweight) as their mean")
       ->required()
       ->check(CLI::ExistingFile);
   cmd.add_option("--scene", a->scene, "the scene the twin replays")

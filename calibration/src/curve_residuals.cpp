@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 
 #include <fmt/format.h>
 
@@ -76,79 +77,153 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
   return m;
 }
 
-MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options) {
+namespace {
+
+// One run's flowing window as a range of column height.
+struct HeightRange {
+  double top_mm = -INFINITY, bottom_mm = INFINITY;
+  double duration_s = 0;  // from the run's start to the window's end
+  FlowWindow window;
+};
+
+HeightRange WindowHeights(const Run& run, const WindowOptions& options) {
+  const FlowWindow window = SelectFlowWindow(run, options);
+  const auto& h = run.at("h_mm").values;
+  HeightRange range;
+  range.window = window;
+  for (std::size_t i = window.begin; i < window.end; ++i) {
+    range.top_mm = std::max(range.top_mm, h[i]);
+    range.bottom_mm = std::min(range.bottom_mm, h[i]);
+  }
+  if (!(range.top_mm > range.bottom_mm))
+    throw InputError(fmt::format("{}: h_mm does not fall over {}", run.name, window.describe()));
+  const auto& t = run.at("t_s").values;
+  range.duration_s = t[window.end - 1] - t.front();
+  return range;
+}
+
+// The mean of several runs' cell means, each cell's error that of the mean.
+CellMeans Average(const std::vector<CellMeans>& runs) {
+  CellMeans avg = runs.front();
+  const double n = static_cast<double>(runs.size());
+  for (std::size_t c = 0; c < avg.mean.size(); ++c) {
+    double mean = 0, var = 0, t = 0;
+    std::size_t samples = 0;
+    for (const CellMeans& r : runs) {
+      mean += r.mean[c];
+      var += r.error[c] * r.error[c];
+      t += r.t_s[c];
+      samples += r.samples[c];
+    }
+    avg.mean[c] = mean / n;
+    avg.error[c] = std::sqrt(var) / n;
+    avg.t_s[c] = t / n;
+    avg.samples[c] = samples;
+  }
+  return avg;
+}
+
+CellMeans MeasuredCells(const Run& run, const MeasuredTarget& target, const std::string& column,
+                        const std::string& error_column) {
+  CellMeans m;
+  try {
+    m = MeansOverCells(run, target.h_bottom_mm, target.h_top_mm, target.h_cell_mm.size(), column,
+                       error_column);
+  } catch (const RunError& e) {
+    throw InputError(fmt::format("{} (use fewer cells)", e.what()));
+  }
+  for (std::size_t c = 0; c < m.error.size(); ++c)
+    if (!(m.error[c] > 0))
+      throw InputError(
+          fmt::format("{}: {} has no scatter and no {} column near h = {:.4g} mm: its error is "
+                      "unknown",
+                      run.name, column, error_column, target.h_cell_mm[c]));
+  return m;
+}
+
+}  // namespace
+
+MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& options) {
   if (!options.use_Q_of_h && !options.use_h_of_t)
     throw InputError("no residuals chosen: use Q(h), h(t) or both");
   if (options.h_cells < 2) throw InputError("the h grid needs at least 2 cells");
+  if (repeats.empty()) throw InputError("a measured target needs at least one run");
+  const Run& first = repeats.front();
   MeasuredTarget target;
-  target.run = measured.name;
-  target.condition = {measured.name, RunExperiment(measured), 0.0, true};
-  const auto ow = measured.numbers.find("overweight_g");
+  target.condition = {first.name, RunExperiment(first), 0.0, true};
+  const auto ow = first.numbers.find("overweight_g");
   target.condition.overweight_g =
-      ow != measured.numbers.end() ? ow->second : target.condition.experiment.piston.overweight_g;
-  if (const auto present = measured.numbers.find("piston_present");
-      present != measured.numbers.end())
+      ow != first.numbers.end() ? ow->second : target.condition.experiment.piston.overweight_g;
+  if (const auto present = first.numbers.find("piston_present"); present != first.numbers.end())
     target.condition.piston_present = present->second != 0;
-  target.window = SelectFlowWindow(measured, options.window);
-  const auto& h = measured.at("h_mm").values;
-  const auto& t = measured.at("t_s").values;
-  target.h_top_mm = -INFINITY;
-  target.h_bottom_mm = INFINITY;
-  for (std::size_t i = target.window.begin; i < target.window.end; ++i) {
-    target.h_top_mm = std::max(target.h_top_mm, h[i]);
-    target.h_bottom_mm = std::min(target.h_bottom_mm, h[i]);
+  // The repeats share the h range every one of their windows covers.
+  target.h_top_mm = INFINITY;
+  target.h_bottom_mm = -INFINITY;
+  double duration_s = 0;
+  std::vector<FlowWindow> windows;
+  for (const Run& run : repeats) {
+    const HeightRange range = WindowHeights(run, options.window);
+    windows.push_back(range.window);
+    target.h_top_mm = std::min(target.h_top_mm, range.top_mm);
+    target.h_bottom_mm = std::max(target.h_bottom_mm, range.bottom_mm);
+    duration_s = std::max(duration_s, range.duration_s);
+    target.run += (target.run.empty() ? "" : " + ") + run.name;
   }
   if (!(target.h_top_mm > target.h_bottom_mm))
-    throw InputError(
-        fmt::format("{}: h_mm does not fall over {}", measured.name, target.window.describe()));
+    throw InputError(fmt::format(
+        "the repeats {} of one load share no column height that all their windows cover",
+        target.run));
   const double width =
       (target.h_top_mm - target.h_bottom_mm) / static_cast<double>(options.h_cells);
   for (std::size_t c = 0; c < options.h_cells; ++c)
     target.h_cell_mm.push_back(target.h_top_mm - width * (static_cast<double>(c) + 0.5));
-  try {
-    target.measured =
-        MeansOverCells(measured, target.h_bottom_mm, target.h_top_mm, options.h_cells);
-  } catch (const RunError& e) {
-    throw InputError(fmt::format("{} (use fewer cells)", e.what()));
+  const bool with_P = options.use_P_bottom && first.find("P_bottom_Pa");
+  for (const Run& run : repeats) {
+    if (options.use_P_bottom && (run.find("P_bottom_Pa") != nullptr) != with_P)
+      throw InputError(fmt::format(
+          "{}: {} P_bottom_Pa column but {}, a repeat of the same load, {}: measure the bottom "
+          "pressure in every repeat or in none",
+          run.name, with_P ? "has no" : "has a", first.name, with_P ? "has" : "has not"));
+    MeasuredRun r;
+    r.run = run.name;
+    r.Q = MeasuredCells(run, target, "Q_per_s", "Q_err_per_s");
+    if (with_P) r.P_bottom = MeasuredCells(run, target, "P_bottom_Pa", "P_bottom_err_Pa");
+    target.repeats.push_back(std::move(r));
   }
-  for (std::size_t c = 0; c < options.h_cells; ++c)
-    if (!(target.measured.error[c] > 0))
-      throw InputError(
-          fmt::format("{}: Q has no scatter and no Q_err_per_s column near h = {:.4g} "
-                      "mm: its error is unknown",
-                      measured.name, target.h_cell_mm[c]));
-  if (options.use_P_bottom && measured.find("P_bottom_Pa")) {
-    try {
-      target.measured_P_bottom = MeansOverCells(measured, target.h_bottom_mm, target.h_top_mm,
-                                                options.h_cells, "P_bottom_Pa", "P_bottom_err_Pa");
-    } catch (const RunError& e) {
-      throw InputError(fmt::format("{} (use fewer cells)", e.what()));
-    }
-    for (std::size_t c = 0; c < options.h_cells; ++c)
-      if (!(target.measured_P_bottom->error[c] > 0))
-        throw InputError(fmt::format(
-            "{}: P_bottom_Pa has no scatter and no P_bottom_err_Pa column near h = {:.4g} mm: "
-            "its error is unknown",
-            measured.name, target.h_cell_mm[c]));
+  auto average = [&](auto curve) {
+    std::vector<CellMeans> runs;
+    for (const MeasuredRun& r : target.repeats) runs.push_back(curve(r));
+    return Average(runs);
+  };
+  target.measured = average([](const MeasuredRun& r) { return r.Q; });
+  if (with_P) {
+    target.measured_P_bottom = average([](const MeasuredRun& r) { return *r.P_bottom; });
     target.sim_P_err.assign(options.h_cells, 0.0);
   }
   if (options.use_h_of_t) {
-    if (const Column* h_err = measured.find("h_err_mm")) {
-      double s = 0;
-      for (std::size_t i = target.window.begin; i < target.window.end; ++i) s += h_err->values[i];
-      target.h_err_mm = s / static_cast<double>(target.window.size());
-    } else if (target.condition.experiment.camera.mm_per_px) {
-      target.h_err_mm = *target.condition.experiment.camera.mm_per_px;
-    } else {
-      throw InputError(
-          fmt::format("{}: h(t) residuals need the error of h: an h_err_mm column or "
-                      "[camera] mm_per_px in its experiment",
-                      measured.name));
+    double h_err = 0;  // the repeats' mean, over sqrt(N): the error of their mean time
+    for (std::size_t k = 0; k < repeats.size(); ++k) {
+      const Run& run = repeats[k];
+      const FlowWindow& w = windows[k];
+      if (const Column* e = run.find("h_err_mm")) {
+        double s = 0;
+        for (std::size_t i = w.begin; i < w.end; ++i) s += e->values[i];
+        h_err += s / static_cast<double>(w.size());
+      } else if (target.condition.experiment.camera.mm_per_px) {
+        h_err += *target.condition.experiment.camera.mm_per_px;
+      } else {
+        throw InputError(
+            fmt::format("{}: h(t) residuals need the error of h: an h_err_mm column or "
+                        "[camera] mm_per_px in its experiment",
+                        run.name));
+      }
     }
+    const double n = static_cast<double>(repeats.size());
+    target.h_err_mm = h_err / n / std::sqrt(n);
   }
   // The replay may stop one cell below the window; allow it three times the measured duration.
   target.stop.h_below_mm = target.h_bottom_mm - width;
-  target.stop.max_time_s = 3 * (t[target.window.end - 1] - t.front()) + 1.0;
+  target.stop.max_time_s = 3 * duration_s + 1.0;
   target.sim_Q_err.assign(options.h_cells, 0.0);
   return target;
 }

@@ -529,6 +529,7 @@ struct CurveOffset {
   std::size_t target = 0;             // the measured run
   std::size_t offset = 0, count = 0;  // its residuals
   int kind = 0;                       // 0: Q(h), 1: P_bottom(h)
+  double repeats = 1;                 // the measured runs the target's curve is the mean of
   Eigen::MatrixXd modes;              // count x kCurveModes: w_j P_k(x_j)
   // Least squares of a misfit on the modes: amplitudes = projector * misfit.
   Eigen::MatrixXd projector;  // kCurveModes x count
@@ -543,8 +544,9 @@ constexpr int kCurveKinds = 2;
 constexpr const char* kCurveKindName[kCurveKinds] = {"Q", "P_bottom"};
 
 // The variances of a curve's common modes per kind: what one measured run's realisation gives
-// (its repeats' spread, at least what the twin's own replays give) and one replay's (the scatter
-// of the replays about the response surface, beyond the cells' own noise).
+// (its repeats' spread, at least what the twin's own replays give; a target that is the mean of N
+// repeats has 1 / N of it) and one replay's (the scatter of the replays about the response
+// surface, beyond the cells' own noise).
 struct OffsetVariances {
   // Per kind and mode (offset, tilt, bend), relative, squared; a measured run's tilt and bend are
   // taken to be the replays' (its repeats estimate only the offset).
@@ -555,6 +557,21 @@ struct OffsetVariances {
   // from the scatter within them come out ~3x too small on the forced twin, while the spiky
   // P_bottom's come out too large. Applied to the measured cells too: the same estimate made them.
   std::array<double, kCurveKinds> cell_scale_sq{1.0, 1.0};
+};
+
+// The spread of the measured repeats' offsets about their target's mean, pooled over the targets
+// per kind: one run's offset e_k is the precision-weighted mean of its relative difference from
+// the mean over the cells (weights w_j = mean_j^2 / sigma_j^2, sigma_j^2 the repeats' mean cell
+// variance). E[sum_k e_k^2] = (N - 1) (var_offset + cell_scale^2 / sum_j w_j), so the offset
+// variance is (squares - cell_scale^2 * cells) / dof, once the replays have said what the cells'
+// noise scale is.
+struct RepeatSpread {
+  double squares = 0;  // sum of e_k^2 over every target's repeats
+  double cells = 0;    // sum over the targets of (N - 1) / sum_j w_j
+  double dof = 0;      // sum over the targets of N - 1
+  double OffsetVariance(double cell_scale_sq) const {
+    return dof > 0 ? std::max(0.0, (squares - cell_scale_sq * cells) / dof) : 0.0;
+  }
 };
 
 // A local model of every residual, r(u) = a + G (u - u0) + a full quadratic (the curvatures and
@@ -619,7 +636,7 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
                                    const std::vector<double>& u0, const std::vector<double>& steps,
                                    const std::vector<double>& noise,
                                    const std::vector<CurveOffset>& curves,
-                                   const std::array<double, kCurveKinds>& measured_repeat_var,
+                                   const std::array<RepeatSpread, kCurveKinds>& repeat_spread,
                                    const ReplayCallback& fallback) {
   const auto n = static_cast<Eigen::Index>(u0.size());
   const auto m = static_cast<Eigen::Index>(noise.size());
@@ -742,7 +759,8 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
   // given a conservative error.
   for (int k = 0; k < kCurveKinds; ++k) {
     s.offsets.measured[k] = s.offsets.replay[k];
-    s.offsets.measured[k][0] = std::max(measured_repeat_var[k], s.offsets.replay[k][0]);
+    s.offsets.measured[k][0] = std::max(repeat_spread[k].OffsetVariance(s.offsets.cell_scale_sq[k]),
+                                        s.offsets.replay[k][0]);
   }
   Eigen::MatrixXd V_measured = Eigen::MatrixXd::Zero(m, m);
   Eigen::MatrixXd V_replay = Eigen::MatrixXd::Zero(m, m);
@@ -761,7 +779,7 @@ ResponseSurface FitResponseSurface(const std::vector<Evaluator::Evaluated>& eval
     const auto off = static_cast<Eigen::Index>(c.offset), len = static_cast<Eigen::Index>(c.count);
     for (int mode = 0; mode < kCurveModes; ++mode) {
       const Eigen::MatrixXd mm = c.modes.col(mode) * c.modes.col(mode).transpose();
-      V_measured.block(off, off, len, len) += s.offsets.measured[c.kind][mode] * mm;
+      V_measured.block(off, off, len, len) += s.offsets.measured[c.kind][mode] / c.repeats * mm;
       V_replay.block(off, off, len, len) += s.offsets.replay[c.kind][mode] * XtX_inv(0, 0) * mm;
       slope_noise.block(off, off, len, len) += s.offsets.replay[c.kind][mode] * mm;
     }
@@ -875,6 +893,7 @@ std::vector<CurveOffset> CurveOffsets(const std::vector<MeasuredTarget>& targets
     c.offset = offset;
     c.count = measured.mean.size();
     c.kind = kind;
+    c.repeats = static_cast<double>(targets[t].repeats.size());
     const auto len = static_cast<Eigen::Index>(c.count);
     c.modes.resize(len, kCurveModes);
     Eigen::VectorXd v2(len);
@@ -906,46 +925,104 @@ std::vector<CurveOffset> CurveOffsets(const std::vector<MeasuredTarget>& targets
   return curves;
 }
 
-// A measured curve's relative offset variance from its repeats (runs of one load): half the mean
-// square of the pairs' relative mean difference, less what the cells' errors give it. 0 where no
-// load was measured twice.
-std::array<double, kCurveKinds> MeasuredRepeatOffsetVariance(
+std::array<RepeatSpread, kCurveKinds> MeasuredRepeatSpread(
     const std::vector<MeasuredTarget>& targets) {
-  std::array<double, kCurveKinds> sum{}, pairs{};
-  for (std::size_t a = 0; a < targets.size(); ++a)
-    for (std::size_t b = a + 1; b < targets.size(); ++b) {
-      const ReplayCondition &ca = targets[a].condition, &cb = targets[b].condition;
-      if (ca.overweight_g != cb.overweight_g || ca.piston_present != cb.piston_present ||
-          ca.experiment.source_text != cb.experiment.source_text)
-        continue;
-      for (int kind = 0; kind < kCurveKinds; ++kind) {
-        const CellMeans* ma = kind == 0 ? &targets[a].measured : nullptr;
-        const CellMeans* mb = kind == 0 ? &targets[b].measured : nullptr;
-        if (kind == 1) {
-          if (!targets[a].measured_P_bottom || !targets[b].measured_P_bottom) continue;
-          ma = &*targets[a].measured_P_bottom;
-          mb = &*targets[b].measured_P_bottom;
-        }
-        if (ma->mean.size() != mb->mean.size() || ma->mean.empty()) continue;
-        double num = 0, den = 0, indep = 0;
-        for (std::size_t j = 0; j < ma->mean.size(); ++j) {
-          const double mean = 0.5 * (ma->mean[j] + mb->mean[j]);
-          const double var = ma->error[j] * ma->error[j] + mb->error[j] * mb->error[j];
-          // epsilon_a - epsilon_b, weighted by each cell's precision on the relative scale
-          const double weight = mean * mean / var;
-          num += weight * (ma->mean[j] - mb->mean[j]) / mean;
-          den += weight;
-          indep += weight;  // sum weight^2 * var / mean^2 = sum weight
-        }
-        const double d = num / den;
-        sum[kind] += 0.5 * (d * d - indep / (den * den));
-        pairs[kind] += 1;
+  std::array<RepeatSpread, kCurveKinds> spread{};
+  for (const MeasuredTarget& target : targets) {
+    const std::size_t n = target.repeats.size();
+    if (n < 2) continue;
+    for (int kind = 0; kind < kCurveKinds; ++kind) {
+      if (kind == 1 && !target.measured_P_bottom) continue;
+      const CellMeans& mean = kind == 0 ? target.measured : *target.measured_P_bottom;
+      auto curve = [&](const MeasuredRun& r) -> const CellMeans& {
+        return kind == 0 ? r.Q : *r.P_bottom;
+      };
+      std::vector<double> w(mean.mean.size());
+      double W = 0;
+      for (std::size_t j = 0; j < w.size(); ++j) {
+        double var = 0;
+        for (const MeasuredRun& r : target.repeats) var += std::pow(curve(r).error[j], 2);
+        w[j] = mean.mean[j] * mean.mean[j] / (var / static_cast<double>(n));
+        W += w[j];
       }
+      for (const MeasuredRun& r : target.repeats) {
+        double e = 0;
+        for (std::size_t j = 0; j < w.size(); ++j)
+          e += w[j] * (curve(r).mean[j] - mean.mean[j]) / mean.mean[j];
+        spread[kind].squares += std::pow(e / W, 2);
+      }
+      spread[kind].cells += static_cast<double>(n - 1) / W;
+      spread[kind].dof += static_cast<double>(n - 1);
     }
-  std::array<double, kCurveKinds> var{};
-  for (int k = 0; k < kCurveKinds; ++k)
-    var[k] = pairs[k] > 0 ? std::max(0.0, sum[k] / pairs[k]) : 0;
-  return var;
+  }
+  return spread;
+}
+
+// What the answer simulates for a target's load, per cell: Q, the time since the first cell and
+// P_bottom, from the replay there or, where that failed, by inverting the response surface's
+// weighted residuals of the target's mean.
+struct SimulatedCells {
+  std::vector<double> Q, dt, P;
+  bool has_Q = false;
+  SimulatedCells(const MeasuredTarget& t, const Run& replay) {
+    const std::size_t cells = t.h_cell_mm.size();
+    const CellMeans q = MeansOverCells(replay, t.h_bottom_mm, t.h_top_mm, cells);
+    Q = q.mean;
+    for (std::size_t k = 0; k < cells; ++k) dt.push_back(q.t_s[k] - q.t_s[0]);
+    if (t.measured_P_bottom)
+      P = MeansOverCells(replay, t.h_bottom_mm, t.h_top_mm, cells, "P_bottom_Pa", "P_bottom_err_Pa")
+              .mean;
+    has_Q = true;
+  }
+  SimulatedCells(const MeasuredTarget& t, const std::vector<double>& r, const ResidualOptions& o) {
+    const std::size_t cells = t.h_cell_mm.size();
+    const double grains_per_mm = t.condition.experiment.grains_per_mm();
+    std::size_t i = 0;
+    for (std::size_t k = 0; k < cells && o.use_Q_of_h; ++k, ++i)
+      Q.push_back(t.measured.mean[k] + r[i] * std::hypot(t.measured.error[k], t.sim_Q_err[k]));
+    for (std::size_t k = 0; k < cells && o.use_h_of_t; ++k, ++i)
+      dt.push_back(t.measured.t_s[k] - t.measured.t_s[0] +
+                   r[i] * std::sqrt(2.0) * t.h_err_mm / (t.measured.mean[k] / grains_per_mm));
+    for (std::size_t k = 0; k < cells && t.measured_P_bottom; ++k, ++i)
+      P.push_back(t.measured_P_bottom->mean[k] +
+                  r[i] * std::hypot(t.measured_P_bottom->error[k], t.sim_P_err[k]));
+    has_Q = o.use_Q_of_h;
+  }
+};
+
+// One measured run's weighted residuals against its load's simulation, as WeightedResiduals makes
+// them for the target's mean but with the run's own cells (its h error the mean's times sqrt(N)).
+RunResidual FitOfRun(const MeasuredTarget& t, const MeasuredRun& run, const SimulatedCells& sim,
+                     const ResidualOptions& o) {
+  const std::size_t cells = t.h_cell_mm.size();
+  const double grains_per_mm = t.condition.experiment.grains_per_mm();
+  const double h_err = t.h_err_mm * std::sqrt(static_cast<double>(t.repeats.size()));
+  RunResidual rr;
+  rr.run = run.run;
+  rr.n_points = static_cast<double>(t.residual_count(o));
+  double ss = 0;
+  for (std::size_t k = 0; k < cells; ++k) {
+    if (o.use_Q_of_h)
+      ss += std::pow((sim.Q[k] - run.Q.mean[k]) / std::hypot(run.Q.error[k], t.sim_Q_err[k]), 2);
+    if (o.use_h_of_t)
+      ss += std::pow((sim.dt[k] - (run.Q.t_s[k] - run.Q.t_s[0])) * (run.Q.mean[k] / grains_per_mm) /
+                         (std::sqrt(2.0) * h_err),
+                     2);
+    if (run.P_bottom)
+      ss += std::pow(
+          (sim.P[k] - run.P_bottom->mean[k]) / std::hypot(run.P_bottom->error[k], t.sim_P_err[k]),
+          2);
+    if (sim.has_Q)
+      rr.max_rel = std::max(rr.max_rel, std::abs(sim.Q[k] - run.Q.mean[k]) / run.Q.mean[k]);
+  }
+  rr.rms = std::sqrt(ss / rr.n_points);
+  return rr;
+}
+
+// Runs of the same experiment under the same load are repeats of one measurement.
+bool SameLoad(const ReplayCondition& a, const ReplayCondition& b) {
+  return a.overweight_g == b.overweight_g && a.piston_present == b.piston_present &&
+         a.experiment.source_text == b.experiment.source_text;
 }
 
 }  // namespace
@@ -959,21 +1036,32 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     if (!model.has_parameter(p.name))
       throw InputError(fmt::format("the scene cannot vary '{}'", p.name));
   }
-  std::vector<MeasuredTarget> targets;
+  // One target per load: the repeats of a load (same experiment, overweight and piston) are
+  // averaged and replayed once per point (curve_residuals.hpp).
+  std::vector<std::vector<Run>> loads;
+  std::vector<ReplayCondition> load_conditions;
   for (const auto& run : measured) {
-    targets.push_back(MakeTarget(run, options.residuals));
-    ReplayCondition& condition = targets.back().condition;
-    for (std::size_t k = 0; k + 1 < targets.size(); ++k)
-      if (targets[k].condition.overweight_g == condition.overweight_g &&
-          targets[k].condition.piston_present == condition.piston_present &&
-          targets[k].condition.experiment.source_text == condition.experiment.source_text)
-        ++condition.repeat;
-    if (!SameApparatus(targets.back().condition.experiment, model.experiment()))
+    const ReplayCondition condition = MakeTarget(run, options.residuals).condition;
+    if (!SameApparatus(condition.experiment, model.experiment()))
       throw InputError(
           fmt::format("{}: its experiment ({}) is not the scene's apparatus ({}): silo, "
                       "grains and piston must match",
-                      run.name, targets.back().condition.experiment.source_path,
-                      model.experiment().source_path));
+                      run.name, condition.experiment.source_path, model.experiment().source_path));
+    std::size_t k = 0;
+    while (k < loads.size() && !SameLoad(load_conditions[k], condition)) ++k;
+    if (k == loads.size()) {
+      loads.emplace_back();
+      load_conditions.push_back(condition);
+    }
+    loads[k].push_back(run);
+  }
+  std::vector<MeasuredTarget> targets;
+  for (const auto& repeats : loads) {
+    targets.push_back(MakeTarget(repeats, options.residuals));
+    if (repeats.size() > 1)
+      spdlog::info("{} repeats of {:g} g averaged over h = {:.4g} .. {:.4g} mm: {}", repeats.size(),
+                   targets.back().condition.overweight_g, targets.back().h_bottom_mm,
+                   targets.back().h_top_mm, targets.back().run);
   }
   const std::size_t n = options.parameters.size();
   std::vector<double> u(n), steps(n);
@@ -1010,7 +1098,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   }
   const std::size_t m = noise.size();
   const std::vector<CurveOffset> curves = CurveOffsets(targets, options.residuals, noise);
-  const std::array<double, kCurveKinds> measured_repeat_var = MeasuredRepeatOffsetVariance(targets);
+  const std::array<RepeatSpread, kCurveKinds> repeat_spread = MeasuredRepeatSpread(targets);
 
   ReplayCallback callback(evaluator, options, u.data(), noise, steps);
   callback.Prepare(false, Role::kStart);  // from the cache: the start was just run
@@ -1083,8 +1171,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     const double scale = kDesignScales[static_cast<std::size_t>(replicates) % kDesignScales.size()];
     evaluator.Evaluate(CompositeDesign(options.parameters, u, box, scale), Role::kDesign);
     ++designs;
-    surface = FitResponseSurface(evaluator.evaluated(), u, region, noise, curves,
-                                 measured_repeat_var, callback);
+    surface = FitResponseSurface(evaluator.evaluated(), u, region, noise, curves, repeat_spread,
+                                 callback);
     const Eigen::VectorXd delta = surface.Step(options.parameters, u, box);
     bool converged = true;
     for (std::size_t i = 0; i < n; ++i) {
@@ -1242,37 +1330,26 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
                                                         : std::numeric_limits<double>::quiet_NaN());
     }
 
-  // Fit quality per measured run.
+  // Fit quality per measured run: each repeat's own cells against what the answer simulates for
+  // its load (the replay there, else the response surface's prediction).
   std::size_t offset = 0;
   double final_cost = 0;
   for (std::size_t c = 0; c < targets.size(); ++c) {
     const auto& t = targets[c];
     const std::size_t count = t.residual_count(options.residuals);
-    RunResidual rr;
-    rr.run = t.run;
-    rr.n_points = static_cast<double>(count);
-    double ss = 0;
-    for (std::size_t i = offset; i < offset + count; ++i) ss += std::pow(final_residual(i), 2);
-    final_cost += 0.5 * ss;
-    rr.rms = std::sqrt(ss / static_cast<double>(count));
-    if (final_replayed) {
-      const CellMeans sim = MeansOverCells(callback.centre().replays[c], t.h_bottom_mm, t.h_top_mm,
-                                           t.h_cell_mm.size());
-      for (std::size_t k = 0; k < sim.mean.size(); ++k)
-        rr.max_rel =
-            std::max(rr.max_rel, std::abs(sim.mean[k] - t.measured.mean[k]) / t.measured.mean[k]);
-    } else if (options.residuals.use_Q_of_h) {  // Q(h) leads the run's residuals
-      for (std::size_t k = 0; k < t.h_cell_mm.size(); ++k)
-        rr.max_rel = std::max(rr.max_rel, std::abs(final_residual(offset + k)) *
-                                              std::hypot(t.measured.error[k], t.sim_Q_err[k]) /
-                                              t.measured.mean[k]);
+    std::vector<double> r(count);
+    for (std::size_t i = 0; i < count; ++i) r[i] = final_residual(offset + i);
+    for (double x : r) final_cost += 0.5 * x * x;
+    const SimulatedCells sim = final_replayed ? SimulatedCells(t, callback.centre().replays[c])
+                                              : SimulatedCells(t, r, options.residuals);
+    for (const MeasuredRun& run : t.repeats) {
+      result.residuals.push_back(FitOfRun(t, run, sim, options.residuals));
+      std::string file = "measured_" + run.run + "_experiment.toml";
+      std::replace_if(
+          file.begin(), file.end(), [](char ch) { return ch == '/' || ch == ':'; }, '_');
+      result.files[file] = t.condition.experiment.source_text;
     }
-    result.residuals.push_back(rr);
     offset += count;
-    std::string file = "measured_" + t.run + "_experiment.toml";
-    std::replace_if(
-        file.begin(), file.end(), [](char ch) { return ch == '/' || ch == ':'; }, '_');
-    result.files[file] = t.condition.experiment.source_text;
   }
 
   std::vector<std::string> names;

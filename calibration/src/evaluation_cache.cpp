@@ -64,9 +64,9 @@ EvaluationCache::EvaluationCache(std::filesystem::path file) : file_(std::move(f
 std::string EvaluationCache::Key(const std::string& model_identity,
                                  const ReplayCondition& condition, std::span<const double> values,
                                  const ReplayStop& stop) {
-  std::string text = model_identity + "\n" + condition.experiment.source_text + "\n" +
-                     fmt::format("load {:.17g} {} repeat {}\n", condition.overweight_g,
-                                 condition.piston_present, condition.repeat);
+  std::string text =
+      model_identity + "\n" + condition.experiment.source_text + "\n" +
+      fmt::format("load {:.17g} {}\n", condition.overweight_g, condition.piston_present);
   for (double v : values) text += fmt::format("{:.17g},", v);
   text += fmt::format("stop {:.17g} {:.17g}", stop.h_below_mm, stop.max_time_s);
   // Two differently seeded 64-bit hashes: a collision would silently reuse a wrong replay.

@@ -61,7 +61,6 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
   if (WallFrictionFollows(names)) s.material.wall_friction = s.material.friction;
   s.piston.present = condition.piston_present;
   s.piston.overweight_g = condition.overweight_g;
-  s.fill.seed += static_cast<std::uint64_t>(condition.repeat);  // its own packing
   // The calibration's limit replaces the scene's: a replay at other parameters may flow slower
   // than the measured run did, and must still reach the bottom of the window.
   if (stop.max_time_s > 0) s.run.duration_s = stop.max_time_s;

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <numeric>
 #include <random>
@@ -122,6 +123,51 @@ TEST(CurveResiduals, BottomPressureIsComparedWhereMeasured) {
   const silotwin::Run bare = MeasuredToyRun("m", ExperimentToml(15, 40, 200), 0.5, 70e6, 3);
   EXPECT_THROW(SetReplayNoise(target, bare), RunError);
   EXPECT_THROW(WeightedResiduals(target, bare, {}), RunError);
+}
+
+// The run's rows whose column height passes `keep` (a shorter measurement of the same discharge).
+silotwin::Run KeepRows(silotwin::Run run, const std::function<bool(double h_mm)>& keep) {
+  const std::vector<double> h = run.at("h_mm").values;
+  for (auto& column : run.columns) {
+    std::vector<double> kept;
+    for (std::size_t i = 0; i < h.size(); ++i)
+      if (keep(h[i])) kept.push_back(column.values[i]);
+    column.values = std::move(kept);
+  }
+  return run;
+}
+
+// Repeats of one load make one target: the mean of their cells over the column height every
+// repeat's window covers, each cell's error that of the mean, and each repeat's own cells kept.
+TEST(CurveResiduals, RepeatsOfOneLoadAreAveragedOverTheHeightTheyShare) {
+  const std::string toml = ExperimentToml(15, 40, 200);
+  const silotwin::Run a = MeasuredToyRun("a", toml, 0.5, 70e6, 1);
+  const silotwin::Run b = KeepRows(MeasuredToyRun("b", toml, 0.5, 70e6, 2),
+                                   [](double h) { return h <= 100; });  // filmed from 100 mm
+  const MeasuredTarget only_a = MakeTarget(a, {});
+  const MeasuredTarget only_b = MakeTarget(b, {});
+  ASSERT_GT(only_a.h_top_mm, only_b.h_top_mm);
+  const std::vector<silotwin::Run> both = {a, b};
+  const MeasuredTarget t = MakeTarget(both, {});
+  EXPECT_EQ(t.run, "a + b");
+  EXPECT_EQ(t.h_top_mm, only_b.h_top_mm);
+  EXPECT_EQ(t.h_bottom_mm, std::max(only_a.h_bottom_mm, only_b.h_bottom_mm));
+  ASSERT_EQ(t.repeats.size(), 2u);
+  const CellMeans ca = MeansOverCells(a, t.h_bottom_mm, t.h_top_mm, 20);
+  const CellMeans cb = MeansOverCells(b, t.h_bottom_mm, t.h_top_mm, 20);
+  for (std::size_t c = 0; c < 20; ++c) {
+    EXPECT_DOUBLE_EQ(t.repeats[0].Q.mean[c], ca.mean[c]);
+    EXPECT_DOUBLE_EQ(t.measured.mean[c], 0.5 * (ca.mean[c] + cb.mean[c])) << c;
+    EXPECT_DOUBLE_EQ(t.measured.error[c], 0.5 * std::hypot(ca.error[c], cb.error[c])) << c;
+  }
+  // Repeats that share no height, and a bottom pressure measured in one repeat only.
+  const std::vector<silotwin::Run> apart = {KeepRows(a, [](double h) { return h > 90; }),
+                                            KeepRows(b, [](double h) { return h < 60; })};
+  EXPECT_THROW(MakeTarget(apart, {}), InputError);
+  silotwin::Run a_with_p = a;
+  AddBottomPressure(a_with_p, 1.0, 11);
+  const std::vector<silotwin::Run> mixed = {a_with_p, b};
+  EXPECT_THROW(MakeTarget(mixed, {}), InputError);
 }
 
 TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
@@ -301,8 +347,9 @@ TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
 
 // The DEM's own noise: a realisation shifts a whole curve by a few per cent (2 % sd in mean Q
 // between replays of the forced twin scene, up to 12 % apart), in the measured runs and in every
-// replay. Here 3 % per curve on top of the 2 % sample noise, two repeats at each of two loads,
-// each repeat replayed from its own packing. Without the curves' common mode in the error
+// replay. Here 3 % per curve on top of the 2 % sample noise, two repeats at each of two loads
+// (averaged, one replay per load and point: pulls rms 0.93, median error 0.011; with a replay per
+// repeat, twice the replays, rms 0.76). Without the curves' common mode in the error
 // (dem_calibration.cpp, CurveOffset) the cells were taken as independent: here the pulls had rms
 // 19 (median error 0.002 against 0.035 with it), and on the real twin the friction came out
 // 0.450 +- 0.005 for a truth of 0.5. With it, and the polish's plain least squares: rms 1.03, 2 of
@@ -354,6 +401,43 @@ TEST(DemCalibration, FrictionErrorIsHonestWhenAPackingShiftsAWholeCurve) {
   EXPECT_LE(unidentified, 3);
   EXPECT_GT(rms, 0.6);
   EXPECT_LT(rms, 1.5);
+}
+
+// Three repeats at each of two loads: one replay per load and point (the repeats' mean is the
+// target), a fit row and an experiment file per measured run, and a smaller error than one repeat
+// per load gives (the measurement's part falls as 1 / sqrt(3); the replays' does not).
+TEST(DemCalibration, RepeatsOfALoadAreReplayedOnceAndReportedPerRun) {
+  constexpr double kCurveNoise = 0.03;
+  std::vector<silotwin::Run> runs, first_only;
+  for (double ow : {100.0, 300.0})
+    for (unsigned repeat = 0; repeat < 3; ++repeat) {
+      runs.push_back(MeasuredToyRun(fmt::format("ow{}g_{}", ow, repeat), ExperimentToml(15, 40, ow),
+                                    kTrueFriction, kTrueYoung, 7000 + repeat, kCurveNoise));
+      if (repeat == 0) first_only.push_back(runs.back());
+    }
+  ToyReplay model = StartModel();
+  model.curve_noise = kCurveNoise;
+  const CalibrationResult r = Calibrate(model, runs, Options(model));
+  EXPECT_LE(model.calls(), 2 * r.numbers.at("evaluations"));
+  ASSERT_EQ(r.residuals.size(), runs.size());
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    EXPECT_EQ(r.residuals[i].run, runs[i].name);
+    // The run's own cells against its load's replay: both shifted by a 3 % offset (4.2 % sd
+    // apart), far beyond the cells' errors, so the rms is several; the largest cell difference is
+    // within 4 sd of that.
+    EXPECT_GT(r.residuals[i].rms, 0.0) << runs[i].name;
+    EXPECT_LT(r.residuals[i].max_rel, 4 * std::hypot(kCurveNoise, kCurveNoise)) << runs[i].name;
+    EXPECT_TRUE(r.files.contains("measured_" + runs[i].name + "_experiment.toml"));
+  }
+  const auto& mu = Param(r, "friction");
+  ASSERT_TRUE(mu.identifiable) << mu.note;
+  EXPECT_NEAR(mu.value, kTrueFriction, 3 * mu.std_error);
+  ToyReplay model1 = StartModel();
+  model1.curve_noise = kCurveNoise;
+  const auto& mu1 = Param(Calibrate(model1, first_only, Options(model1)), "friction");
+  std::cout << "friction error: " << mu.std_error << " from three repeats per load, "
+            << mu1.std_error << " from one\n";
+  EXPECT_LT(mu.std_error, mu1.std_error);
 }
 
 // Noise slower than a cell: a DEM's sliding-window Q is correlated over more samples than a cell

@@ -62,8 +62,8 @@ class ToyReplay : public ReplayModel {
     const int call = ++calls_;
     if (fails && fails(mu, call)) throw RunError(fmt::format("toy replay blew up at mu = {}", mu));
     const Experiment& e = condition.experiment;
-    std::string key = fmt::format("{:.17g} {:.17g} {:.17g} {} {}", mu, young,
-                                  condition.overweight_g, salt_, condition.repeat);
+    std::string key =
+        fmt::format("{:.17g} {:.17g} {:.17g} {}", mu, young, condition.overweight_g, salt_);
     std::mt19937_64 rng(std::hash<std::string>{}(key));
     std::normal_distribution<double> normal(0.0, 1.0);
     const double packing = 1 + curve_noise * normal(rng);

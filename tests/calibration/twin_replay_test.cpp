@@ -122,22 +122,13 @@ TEST_F(TwinReplayTest, AReplayStopsOnceTheWindowIsCovered) {
   for (std::size_t i = 0; i + 3 < hs.size(); ++i) EXPECT_EQ(hs[i], h[i]) << i;
 }
 
-// Repeat k of a measured load is replayed from fill seed + k: the replay of repeat 1 is the scene
-// with the next seed, bit for bit, not repeat 0's replay again. A replay has no energy tallies.
-TEST_F(TwinReplayTest, ARepeatIsReplayedFromItsOwnPacking) {
+// A replay reads Q, h and P_bottom: it runs without the energy tallies (the batched pair law).
+TEST_F(TwinReplayTest, AReplayHasTheBottomPressureAndNoEnergyTallies) {
   const twin::Scene scene = LoadTestScene();
-  ReplayCondition first = Condition(scene, 10), second = first;
-  second.repeat = 1;
   const TwinReplay model(scene, dir_ / "work");
-  const silotwin::Run r0 = model.Simulate(first, {}, {}, {});
-  const silotwin::Run r1 = model.Simulate(second, {}, {}, {});
-  twin::Scene next = scene;
-  ++next.fill.seed;
-  const silotwin::Run reference = TwinReplay(next, dir_ / "next").Simulate(first, {}, {}, {});
-  ExpectBitEqual(r1, reference);
-  EXPECT_NE(r0.at("h_mm").values, r1.at("h_mm").values);
-  EXPECT_EQ(r0.find("W_D_W"), nullptr);
-  EXPECT_NE(r0.find("P_bottom_Pa"), nullptr);
+  const silotwin::Run r = model.Simulate(Condition(scene, 10), {}, {}, {});
+  EXPECT_EQ(r.find("W_D_W"), nullptr);
+  EXPECT_NE(r.find("P_bottom_Pa"), nullptr);
 }
 
 // A scene without wall_friction has one friction for both contacts: a replay at friction 0.3 is

@@ -18,9 +18,17 @@
 // Bottom pressure (where the measured run has a P_bottom_Pa column): the mean P_bottom in the same
 // h cells, with errors made the same way as Q's (P_bottom_err_Pa column, else the scatter). It
 // sees the friction through the wall's screening of the load, which Q sees only weakly.
+//
+// Repeats: the measured runs of one load make one target, their mean over the h range all their
+// windows cover (each cell's error that of the mean). A calibration replays each load once per
+// point and compares the replay with that mean, instead of replaying every repeat: the same
+// information for a fraction of the replays (the repeats' spread still says how much a measured
+// curve shifts as a whole, dem_calibration.cpp), so more repeats cost nothing but their
+// measurement.
 #pragma once
 
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -46,13 +54,22 @@ struct CellMeans {
   std::vector<std::size_t> samples;
 };
 
-struct MeasuredTarget {
+// One measured run's own cell means on its target's grid.
+struct MeasuredRun {
   std::string run;
+  CellMeans Q;
+  std::optional<CellMeans> P_bottom;
+};
+
+// What a replay of one load is compared with: the mean of that load's measured runs (one or more
+// repeats) over the h range all their windows cover.
+struct MeasuredTarget {
+  std::string run;  // the runs' names, "a + b" for repeats
   ReplayCondition condition;
-  FlowWindow window;
   double h_top_mm = 0, h_bottom_mm = 0;
   std::vector<double> h_cell_mm;  // cell centres, top to bottom
-  CellMeans measured;             // Q
+  std::vector<MeasuredRun> repeats;
+  CellMeans measured;  // Q, the repeats' mean
   std::optional<CellMeans> measured_P_bottom;
   double h_err_mm = 0;            // for h(t)
   std::vector<double> sim_Q_err;  // the simulation's own noise per cell (set from the start replay)
@@ -71,9 +88,13 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
 // The start replay's own noise per cell, for Q and (if the target has it) P_bottom.
 void SetReplayNoise(MeasuredTarget& target, const Run& replay);
 
-// InputError naming the run for a missing experiment, an unusable window (empty, all transient) or
-// missing columns.
-MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options);
+// The target of one load from its measured repeats (runs of the same experiment and load; the
+// caller groups them). InputError naming the run for a missing experiment, an unusable window
+// (empty, all transient), missing columns, or repeats that share no part of their windows.
+MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& options);
+inline MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& options) {
+  return MakeTarget(std::span<const Run>(&measured, 1), options);
+}
 
 // Weighted residuals (simulated - measured) / error: Q(h), then h(t), then P_bottom(h). RunError if
 // the simulated run does not cover the window.

@@ -4,8 +4,9 @@
 // A replay is expensive and slightly noisy (two nearby parameter points give different packings'
 // worth of fluctuation), so:
 // - every replay starts from the model's settled packing; an evaluation of a parameter point runs
-//   the replays of all measured conditions, and the points Ceres needs at once (a derivative
-//   stencil) run in parallel on `jobs` threads;
+//   one replay per measured load (the repeats of a load are averaged into one target and the
+//   replay compared with their mean), and the points Ceres needs at once (a derivative stencil)
+//   run in parallel on `jobs` threads;
 // - derivatives are central differences on a star stencil in the parameters' own scale (linear for
 //   friction, logarithmic for stiffness), with steps that start large (0.05 in friction, a factor
 //   1.5 in stiffness) and double until the change they produce is `min_signal_to_noise` times the

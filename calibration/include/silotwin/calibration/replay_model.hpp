@@ -27,16 +27,12 @@ struct ReplayStop {
 // One measured condition to replay: the measured run's name and experiment (same apparatus as the
 // model's; the overweight may differ). The load on the column is the run's own: a simulated run
 // states it (numbers overweight_g, piston_present), a measured one through its experiment file.
-// `repeat` counts the measured runs of the same load before this one: repeats of a measurement are
-// independent realisations, and a model that can (the twin: from another fill seed) replays each
-// from its own packing, so that the fit averages the replay's realisation noise as it averages the
-// measurement's instead of comparing every repeat with one and the same replay.
+// Repeats of one load are one condition: the calibration compares one replay with their mean.
 struct ReplayCondition {
   std::string name;
   Experiment experiment;
   double overweight_g = 0;
   bool piston_present = true;
-  int repeat = 0;
 };
 
 class ReplayModel {
