@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Synthetic truth on the real twin, end to end through the CLI: the twin "measures" the forced
 # scene data_samples/scenes/calib_forced.toml at its truth (friction 0.5 for grains and walls alike,
-# Y = 70 MPa) at two overweights (3.5 g and 7 g), two repeats each from other packings (fill seeds
-# 11 and 12), then `silotwin calibrate` fits friction and stiffness from friction 0.3 and a 3x
-# stiffness, replaying repeat k of each load from fill seed 1 + k, 2 replays at a time. The same
-# calibration as tests/calibration/twin_truth_long_test.cpp (which asserts the issue's criteria).
+# Y = 70 MPa) at two overweights (3.5 g and 7 g), three repeats each from other packings (fill
+# seeds 11, 12 and 13), then `silotwin calibrate` fits friction and stiffness from friction 0.3 and
+# a 3x stiffness, replaying each load (against its repeats' mean) from the scene's fill seed 1, 2
+# replays at a time. The same calibration as tests/calibration/twin_truth_long_test.cpp (which
+# asserts the issue's criteria).
 #   bench/calibration/twin_truth.sh [BUILD_DIR] [WORK_DIR]
-# SEEDS="11 12 13 14 15" measures five repeats per load instead of two (the error falls as the
-# square root of the curves; the cost grows with them).
+# SEEDS="11 12 13 14 15" measures five repeats per load instead (the measurement's part of the
+# error falls as the square root of the repeats; the replays per point stay two).
 # Prints the calibration's summary; the timings are in WORK_DIR/time.txt (wall and CPU seconds).
 set -euo pipefail
 here="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -18,7 +19,7 @@ mkdir -p "$work"
 cp "$here/data_samples/scenes/forced_experiment.toml" "$work/"
 measured=()
 for ow in 3.5 7; do
-  for seed in ${SEEDS:-11 12}; do
+  for seed in ${SEEDS:-11 12 13}; do
     sed -e "s/^seed = 1$/seed = $seed/" -e "s/^overweight_g = .*/overweight_g = $ow/" \
       "$here/data_samples/scenes/calib_forced.toml" > "$work/truth_ow${ow}_s$seed.toml"
     grep -q "^seed = $seed$" "$work/truth_ow${ow}_s$seed.toml"
