@@ -434,7 +434,8 @@ TEST(DemCalibration, RepeatsOfALoadAreReplayedOnceAndReportedPerRun) {
   EXPECT_NEAR(mu.value, kTrueFriction, 3 * mu.std_error);
   ToyReplay model1 = StartModel();
   model1.curve_noise = kCurveNoise;
-  const auto& mu1 = Param(Calibrate(model1, first_only, Options(model1)), "friction");
+  const CalibrationResult r1 = Calibrate(model1, first_only, Options(model1));
+  const auto& mu1 = Param(r1, "friction");
   std::cout << "friction error: " << mu.std_error << " from three repeats per load, "
             << mu1.std_error << " from one\n";
   EXPECT_LT(mu.std_error, mu1.std_error);
