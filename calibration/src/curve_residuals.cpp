@@ -143,6 +143,16 @@ CellMeans MeasuredCells(const Run& run, const MeasuredTarget& target, const std:
 
 }  // namespace
 
+ReplayCondition MeasuredCondition(const Run& measured) {
+  ReplayCondition c{measured.name, RunExperiment(measured), 0.0, true};
+  const auto ow = measured.numbers.find("overweight_g");
+  c.overweight_g = ow != measured.numbers.end() ? ow->second : c.experiment.piston.overweight_g;
+  if (const auto present = measured.numbers.find("piston_present");
+      present != measured.numbers.end())
+    c.piston_present = present->second != 0;
+  return c;
+}
+
 MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& options) {
   if (!options.use_Q_of_h && !options.use_h_of_t)
     throw InputError("no residuals chosen: use Q(h), h(t) or both");
@@ -150,12 +160,7 @@ MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& o
   if (repeats.empty()) throw InputError("a measured target needs at least one run");
   const Run& first = repeats.front();
   MeasuredTarget target;
-  target.condition = {first.name, RunExperiment(first), 0.0, true};
-  const auto ow = first.numbers.find("overweight_g");
-  target.condition.overweight_g =
-      ow != first.numbers.end() ? ow->second : target.condition.experiment.piston.overweight_g;
-  if (const auto present = first.numbers.find("piston_present"); present != first.numbers.end())
-    target.condition.piston_present = present->second != 0;
+  target.condition = MeasuredCondition(first);
   // The repeats share the h range every one of their windows covers.
   target.h_top_mm = INFINITY;
   target.h_bottom_mm = -INFINITY;

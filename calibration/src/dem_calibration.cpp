@@ -1041,7 +1041,7 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   std::vector<std::vector<Run>> loads;
   std::vector<ReplayCondition> load_conditions;
   for (const auto& run : measured) {
-    const ReplayCondition condition = MakeTarget(run, options.residuals).condition;
+    const ReplayCondition condition = MeasuredCondition(run);
     if (!SameApparatus(condition.experiment, model.experiment()))
       throw InputError(
           fmt::format("{}: its experiment ({}) is not the scene's apparatus ({}): silo, "

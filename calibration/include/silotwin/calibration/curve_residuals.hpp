@@ -88,6 +88,9 @@ CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, st
 // The start replay's own noise per cell, for Q and (if the target has it) P_bottom.
 void SetReplayNoise(MeasuredTarget& target, const Run& replay);
 
+// The condition a measured run was taken under: its experiment (InputError without one) and load.
+ReplayCondition MeasuredCondition(const Run& measured);
+
 // The target of one load from its measured repeats (runs of the same experiment and load; the
 // caller groups them). InputError naming the run for a missing experiment, an unusable window
 // (empty, all transient), missing columns, or repeats that share no part of their windows.
