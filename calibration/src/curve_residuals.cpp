@@ -248,36 +248,52 @@ void SetReplayNoise(MeasuredTarget& target, const Run& replay) {
   }
 }
 
-std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
-                                      const ResidualOptions& options) {
+SimulatedCells SimulatedOverCells(const MeasuredTarget& target, const Run& simulated) {
   const std::size_t cells = target.h_cell_mm.size();
-  const CellMeans sim = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells);
+  const CellMeans q = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells);
+  SimulatedCells sim;
+  sim.Q = q.mean;
+  for (std::size_t c = 0; c < cells; ++c) sim.dt.push_back(q.t_s[c] - q.t_s[0]);
+  if (target.measured_P_bottom) {
+    if (!simulated.find("P_bottom_Pa"))
+      throw RunError(fmt::format("{}: the replay has no P_bottom_Pa", simulated.name));
+    sim.P = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells, "P_bottom_Pa",
+                           "P_bottom_err_Pa")
+                .mean;
+  }
+  return sim;
+}
+
+std::vector<double> WeightedResiduals(const MeasuredTarget& target, const CellMeans& measured_Q,
+                                      const std::optional<CellMeans>& measured_P, double h_err_mm,
+                                      const SimulatedCells& sim, const ResidualOptions& options) {
+  const std::size_t cells = target.h_cell_mm.size();
   std::vector<double> r;
   r.reserve(target.residual_count(options));
   if (options.use_Q_of_h)
     for (std::size_t c = 0; c < cells; ++c)
-      r.push_back((sim.mean[c] - target.measured.mean[c]) /
-                  std::hypot(target.measured.error[c], target.sim_Q_err[c]));
+      r.push_back((sim.Q[c] - measured_Q.mean[c]) /
+                  std::hypot(measured_Q.error[c], target.sim_Q_err[c]));
   if (options.use_h_of_t) {
     // Time since the first cell; an error dh in h is dh / v in time, v = Q / (grains per mm).
     const double grains_per_mm = target.condition.experiment.grains_per_mm();
     for (std::size_t c = 0; c < cells; ++c) {
-      const double dt_meas = target.measured.t_s[c] - target.measured.t_s[0];
-      const double dt_sim = sim.t_s[c] - sim.t_s[0];
-      const double v_mm_s = target.measured.mean[c] / grains_per_mm;
-      r.push_back((dt_sim - dt_meas) * v_mm_s / (std::sqrt(2.0) * target.h_err_mm));
+      const double dt_meas = measured_Q.t_s[c] - measured_Q.t_s[0];
+      const double v_mm_s = measured_Q.mean[c] / grains_per_mm;
+      r.push_back((sim.dt[c] - dt_meas) * v_mm_s / (std::sqrt(2.0) * h_err_mm));
     }
   }
-  if (const auto& measured_P = target.measured_P_bottom) {
-    if (!simulated.find("P_bottom_Pa"))
-      throw RunError(fmt::format("{}: the replay has no P_bottom_Pa", simulated.name));
-    const CellMeans p = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells,
-                                       "P_bottom_Pa", "P_bottom_err_Pa");
+  if (measured_P)
     for (std::size_t c = 0; c < cells; ++c)
-      r.push_back((p.mean[c] - measured_P->mean[c]) /
+      r.push_back((sim.P[c] - measured_P->mean[c]) /
                   std::hypot(measured_P->error[c], target.sim_P_err[c]));
-  }
   return r;
+}
+
+std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
+                                      const ResidualOptions& options) {
+  return WeightedResiduals(target, target.measured, target.measured_P_bottom, target.h_err_mm,
+                           SimulatedOverCells(target, simulated), options);
 }
 
 }  // namespace silotwin::calib

@@ -958,64 +958,39 @@ std::array<RepeatSpread, kCurveKinds> MeasuredRepeatSpread(
   return spread;
 }
 
-// What the answer simulates for a target's load, per cell: Q, the time since the first cell and
-// P_bottom, from the replay there or, where that failed, by inverting the response surface's
-// weighted residuals of the target's mean.
-struct SimulatedCells {
-  std::vector<double> Q, dt, P;
-  bool has_Q = false;
-  SimulatedCells(const MeasuredTarget& t, const Run& replay) {
-    const std::size_t cells = t.h_cell_mm.size();
-    const CellMeans q = MeansOverCells(replay, t.h_bottom_mm, t.h_top_mm, cells);
-    Q = q.mean;
-    for (std::size_t k = 0; k < cells; ++k) dt.push_back(q.t_s[k] - q.t_s[0]);
-    if (t.measured_P_bottom)
-      P = MeansOverCells(replay, t.h_bottom_mm, t.h_top_mm, cells, "P_bottom_Pa", "P_bottom_err_Pa")
-              .mean;
-    has_Q = true;
-  }
-  SimulatedCells(const MeasuredTarget& t, const std::vector<double>& r, const ResidualOptions& o) {
-    const std::size_t cells = t.h_cell_mm.size();
-    const double grains_per_mm = t.condition.experiment.grains_per_mm();
-    std::size_t i = 0;
-    for (std::size_t k = 0; k < cells && o.use_Q_of_h; ++k, ++i)
-      Q.push_back(t.measured.mean[k] + r[i] * std::hypot(t.measured.error[k], t.sim_Q_err[k]));
-    for (std::size_t k = 0; k < cells && o.use_h_of_t; ++k, ++i)
-      dt.push_back(t.measured.t_s[k] - t.measured.t_s[0] +
-                   r[i] * std::sqrt(2.0) * t.h_err_mm / (t.measured.mean[k] / grains_per_mm));
-    for (std::size_t k = 0; k < cells && t.measured_P_bottom; ++k, ++i)
-      P.push_back(t.measured_P_bottom->mean[k] +
-                  r[i] * std::hypot(t.measured_P_bottom->error[k], t.sim_P_err[k]));
-    has_Q = o.use_Q_of_h;
-  }
-};
-
-// One measured run's weighted residuals against its load's simulation, as WeightedResiduals makes
-// them for the target's mean but with the run's own cells (its h error the mean's times sqrt(N)).
-RunResidual FitOfRun(const MeasuredTarget& t, const MeasuredRun& run, const SimulatedCells& sim,
-                     const ResidualOptions& o) {
+// What the response surface predicts a target's load simulates, per cell, by inverting its
+// weighted residuals r of the target's mean (where the replay at the answer failed).
+SimulatedCells SimulatedFromSurface(const MeasuredTarget& t, const std::vector<double>& r,
+                                    const ResidualOptions& o) {
   const std::size_t cells = t.h_cell_mm.size();
   const double grains_per_mm = t.condition.experiment.grains_per_mm();
+  SimulatedCells sim;
+  std::size_t i = 0;
+  for (std::size_t k = 0; k < cells && o.use_Q_of_h; ++k, ++i)
+    sim.Q.push_back(t.measured.mean[k] + r[i] * std::hypot(t.measured.error[k], t.sim_Q_err[k]));
+  for (std::size_t k = 0; k < cells && o.use_h_of_t; ++k, ++i)
+    sim.dt.push_back(t.measured.t_s[k] - t.measured.t_s[0] +
+                     r[i] * std::sqrt(2.0) * t.h_err_mm / (t.measured.mean[k] / grains_per_mm));
+  for (std::size_t k = 0; k < cells && t.measured_P_bottom; ++k, ++i)
+    sim.P.push_back(t.measured_P_bottom->mean[k] +
+                    r[i] * std::hypot(t.measured_P_bottom->error[k], t.sim_P_err[k]));
+  return sim;
+}
+
+// One measured run's fit: its own cells against its load's simulation (its h error the mean's
+// times sqrt(N)); the largest relative Q difference where the simulation's Q is known.
+RunResidual FitOfRun(const MeasuredTarget& t, const MeasuredRun& run, const SimulatedCells& sim,
+                     const ResidualOptions& o) {
   const double h_err = t.h_err_mm * std::sqrt(static_cast<double>(t.repeats.size()));
+  const std::vector<double> r = WeightedResiduals(t, run.Q, run.P_bottom, h_err, sim, o);
   RunResidual rr;
   rr.run = run.run;
-  rr.n_points = static_cast<double>(t.residual_count(o));
+  rr.n_points = static_cast<double>(r.size());
   double ss = 0;
-  for (std::size_t k = 0; k < cells; ++k) {
-    if (o.use_Q_of_h)
-      ss += std::pow((sim.Q[k] - run.Q.mean[k]) / std::hypot(run.Q.error[k], t.sim_Q_err[k]), 2);
-    if (o.use_h_of_t)
-      ss += std::pow((sim.dt[k] - (run.Q.t_s[k] - run.Q.t_s[0])) * (run.Q.mean[k] / grains_per_mm) /
-                         (std::sqrt(2.0) * h_err),
-                     2);
-    if (run.P_bottom)
-      ss += std::pow(
-          (sim.P[k] - run.P_bottom->mean[k]) / std::hypot(run.P_bottom->error[k], t.sim_P_err[k]),
-          2);
-    if (sim.has_Q)
-      rr.max_rel = std::max(rr.max_rel, std::abs(sim.Q[k] - run.Q.mean[k]) / run.Q.mean[k]);
-  }
+  for (double x : r) ss += x * x;
   rr.rms = std::sqrt(ss / rr.n_points);
+  for (std::size_t k = 0; k < sim.Q.size(); ++k)
+    rr.max_rel = std::max(rr.max_rel, std::abs(sim.Q[k] - run.Q.mean[k]) / run.Q.mean[k]);
   return rr;
 }
 
@@ -1340,8 +1315,8 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
     std::vector<double> r(count);
     for (std::size_t i = 0; i < count; ++i) r[i] = final_residual(offset + i);
     for (double x : r) final_cost += 0.5 * x * x;
-    const SimulatedCells sim = final_replayed ? SimulatedCells(t, callback.centre().replays[c])
-                                              : SimulatedCells(t, r, options.residuals);
+    const SimulatedCells sim = final_replayed ? SimulatedOverCells(t, callback.centre().replays[c])
+                                              : SimulatedFromSurface(t, r, options.residuals);
     for (const MeasuredRun& run : t.repeats) {
       result.residuals.push_back(FitOfRun(t, run, sim, options.residuals));
       std::string file = "measured_" + run.run + "_experiment.toml";

@@ -99,8 +99,23 @@ inline MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& opt
   return MakeTarget(std::span<const Run>(&measured, 1), options);
 }
 
-// Weighted residuals (simulated - measured) / error: Q(h), then h(t), then P_bottom(h). RunError if
-// the simulated run does not cover the window.
+// What a simulation gives in the target's cells: Q, the time since the first cell, P_bottom (where
+// the target has it).
+struct SimulatedCells {
+  std::vector<double> Q, dt, P;
+};
+
+// RunError if the simulated run does not cover the window, or lacks a P_bottom the target has.
+SimulatedCells SimulatedOverCells(const MeasuredTarget& target, const Run& simulated);
+
+// Weighted residuals (simulated - measured) / error: Q(h), then h(t), then P_bottom(h), of the
+// given measured cells (the target's mean, or one of its repeats with its own h error) against
+// the simulation's, each error the measured cell's and the replay's noise in quadrature.
+std::vector<double> WeightedResiduals(const MeasuredTarget& target, const CellMeans& measured_Q,
+                                      const std::optional<CellMeans>& measured_P, double h_err_mm,
+                                      const SimulatedCells& sim, const ResidualOptions& options);
+
+// The target's mean against a simulated run. RunError as SimulatedOverCells.
 std::vector<double> WeightedResiduals(const MeasuredTarget& target, const Run& simulated,
                                       const ResidualOptions& options);
 
