@@ -99,7 +99,7 @@ BeverlooObservation ObserveBeverloo(const Run& run, const WindowOptions& window)
 
 namespace {
 
-// One run: its mean Q against the law, in units of its standard error (Beverloo, DESIGN.md).
+// One run: its mean Q against the law, in units of its standard error (Beverloo, docs/physics.md).
 struct BeverlooResidual {
   double orifice_m, grain_m, n_sqrt_g, Q, Q_err;
   template <typename T>
@@ -188,7 +188,7 @@ std::vector<MasterCurvePoint> ObserveMasterCurve(const Run& run, const WindowOpt
           fmt::format("{}: the master curve needs a W_D_star column, or W_D_W, "
                       "P_mean_Pa and Q_per_s to compute it",
                       run.name));
-    // W_D* = (rho_b/m) W_D / (P Q) (DESIGN.md, dissipated power).
+    // W_D* = (rho_b/m) W_D / (P Q) (docs/physics.md, dissipated power).
     for (std::size_t i = 0; i < n; ++i)
       w_star[i] = e.number_density_per_m3() * wd->values[i] / (p->values[i] * q->values[i]);
   }

@@ -3,7 +3,7 @@
 // scene uses; rolling resistance and the tallies are template slots whose empty versions compile to
 // nothing, so a scene that does not use them pays no branch per contact.
 //
-// Formulas (DESIGN.md; LIGGGHTS 3.8 normal_model_hertz, tangential_model_history,
+// Formulas (docs/engine.md; LIGGGHTS 3.8 normal_model_hertz, tangential_model_history,
 // rolling_model_cdt):
 //   sqrtval = sqrt(R* delta), kn = 4/3 E* sqrtval, kt = 8 G* sqrtval,
 //   gamma_n = -2 sqrt(5/6) beta sqrt(2 E* sqrtval m*), gamma_t = -2 sqrt(5/6) beta sqrt(8 G*

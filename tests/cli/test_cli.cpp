@@ -60,7 +60,7 @@ TEST(Cli, MalformedFileIsBadInput) {
 TEST(Cli, CheckPrintsDerivedQuantitiesOfTheReference) {
   const auto r = RunCli("check " + kReference);
   ASSERT_EQ(r.status, 0) << r.output;
-  // DESIGN.md: about 2.7e5 grains in the fill, about 4.0e4 grains/s Beverloo flow.
+  // docs/physics.md: about 2.7e5 grains in the fill, about 4.0e4 grains/s Beverloo flow.
   EXPECT_NE(r.output.find("2.681e+05 grains"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("Q = 4.007e+04 grains/s"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("1015 Pa"), std::string::npos) << r.output;

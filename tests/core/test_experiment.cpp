@@ -1,5 +1,5 @@
 // The experiment loader: every rule with a bad file, and the derived quantities against hand
-// calculations for the reference experiment of DESIGN.md.
+// calculations for the reference experiment of docs/physics.md.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -57,7 +57,7 @@ TEST(Experiment, ReferenceDerivedQuantities) {
   EXPECT_NEAR(e.grain_mass_kg(), 1.3089969e-6, 1e-12);
   EXPECT_NEAR(e.number_density_per_m3(), 1470.0 / 1.3089969e-6, 1e3);
   EXPECT_NEAR(e.silo_cross_section_m2(), kPi * 0.02 * 0.02, 1e-15);
-  // DESIGN.md: a 190 mm fill is about 2.7e5 grains.
+  // docs/physics.md: a 190 mm fill is about 2.7e5 grains.
   ASSERT_TRUE(e.fill_grain_count());
   EXPECT_NEAR(*e.fill_grain_count(), 2.68e5, 0.01e5);
   // Beverloo by hand: 0.58 * n * sqrt(9.81) * (0.015 - 1.9e-3)^2.5 = 4.007e4 grains/s.

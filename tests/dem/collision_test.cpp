@@ -143,8 +143,8 @@ TEST(HertzCollision, RestitutionMatchesRequestAndLiggghts) {
   }
   std::printf("largest deviation from the requested e: %.2e, from LIGGGHTS: %.2e\n",
               worst_vs_request, worst_vs_liggghts);
-  // The damping formula (DESIGN.md) makes e independent of the impact speed for Hertz contacts; its
-  // deviation from the requested value is what this bound states.
+  // The damping formula (docs/engine.md) makes e independent of the impact speed for Hertz
+  // contacts; its deviation from the requested value is what this bound states.
   EXPECT_LT(worst_vs_request, 2e-4);
 }
 

@@ -16,7 +16,7 @@
 namespace silotwin::report::samples {
 
 // Q(h) = Q_B factor (1 + rise exp(-h / decay)): the flow rate rises as the column shortens, as in a
-// forced discharge (DESIGN.md); rise = 0 is the height-independent Beverloo flow.
+// forced discharge (docs/physics.md); rise = 0 is the height-independent Beverloo flow.
 struct FlowLaw {
   double Q_B_per_s = 0;
   double factor = 1;

@@ -1,5 +1,5 @@
-// The reference apparatus of DESIGN.md (40 mm tube, 15 mm orifice, 1 mm glass beads, the 130 g
-// Plexiglas piston) with a 150 mm fill, as experiment-file text: the one definition the vision
+// The reference apparatus of docs/physics.md (40 mm tube, 15 mm orifice, 1 mm glass beads, the 130
+// g Plexiglas piston) with a 150 mm fill, as experiment-file text: the one definition the vision
 // tests and the tracking benchmark render and track. `camera_lines` follow `[camera] fps = 25`.
 #pragma once
 

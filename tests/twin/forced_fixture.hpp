@@ -1,5 +1,5 @@
 // Forced-discharge scenes for the twin's tests: scaled versions of the reference experiment
-// (DESIGN.md) with the piston and its overweight scaled with the tube's volume, so that their
+// (docs/physics.md) with the piston and its overweight scaled with the tube's volume, so that their
 // pressure keeps the reference's ratio to the Janssen pressure of the column's weight, rho_b g Ds
 // (the 130 g piston on the 40 mm tube: 1015 Pa against 577 Pa). Read the series of each run and
 // measure its flow and bottom pressure over bands of the column height.

@@ -1,4 +1,5 @@
-// The forced discharge of DESIGN.md in the scaled scene of data_samples/scenes/forced_small.toml
+// The forced discharge of docs/physics.md in the scaled scene of
+// data_samples/scenes/forced_small.toml
 // (12 mm tube, 6 mm orifice, 18 mm of 1 mm grains, a 3.5 g piston), two overweights with two fill
 // seeds each: Q and the bottom pressure rise as the column that screens the load shortens, and the
 // heavier overweight's rise is larger and comes earlier. Four runs of ~15 s each: label `long`; a

@@ -92,7 +92,7 @@ TEST_F(SceneTest, ReadsValuesAndDerivesCounts) {
   EXPECT_EQ(*s.time_step.fraction_of_limit, 0.2);
   EXPECT_FALSE(s.time_step.step_s);
   EXPECT_EQ(s.fill.seed, 7u);
-  EXPECT_EQ(s.fill.settle_ke_per_grain_J, 1e-10);  // the DESIGN default
+  EXPECT_EQ(s.fill.settle_ke_per_grain_J, 1e-10);  // the default of docs/physics.md
   EXPECT_TRUE(s.piston.present);
   EXPECT_EQ(s.piston.overweight_g, 50.0);  // the scene overrides the experiment's 5 g
   EXPECT_DOUBLE_EQ(s.piston_total_mass_kg(), 0.070);

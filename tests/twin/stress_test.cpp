@@ -45,7 +45,7 @@ Material SoftGlass(double restitution = 0.9, double friction = 0.5) {
 }
 
 // Hertz overlap of a grain pressed on a wall of the same material by force F: F = 4/3 E* sqrt(R)
-// delta^(3/2) with E* = Y / (2 (1 - nu^2)) (both bodies elastic, DESIGN.md's law).
+// delta^(3/2) with E* = Y / (2 (1 - nu^2)) (both bodies elastic, docs/engine.md's law).
 double HertzWallOverlap(const Material& m, double force_N) {
   const double e_star = m.young_Pa / (2 * (1 - m.poisson * m.poisson));
   return std::pow(3 * force_N / (4 * e_star * std::sqrt(kR)), 2.0 / 3.0);

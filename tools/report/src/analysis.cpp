@@ -156,7 +156,7 @@ const std::vector<double>* ColumnOf(const ReportRun& r, const std::string& name)
 }
 
 // W_D* of a simulation: its W_D_star column, or (rho_b/m) W_D / (P Q) from W_D_W, P_mean_Pa and
-// Q_per_s (DESIGN.md). Empty if it has neither.
+// Q_per_s (docs/physics.md). Empty if it has neither.
 std::vector<double> ScaledDissipation(const ReportRun& r) {
   if (auto* w = ColumnOf(r, "W_D_star")) return *w;
   auto *wd = ColumnOf(r, "W_D_W"), *p = ColumnOf(r, "P_mean_Pa"), *q = ColumnOf(r, "Q_per_s");

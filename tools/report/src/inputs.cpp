@@ -32,7 +32,7 @@ bool HasFiniteValue(const Column& c) {
 
 // A `friction` number at the top of the scene file or in one of its tables, if it has one. The
 // scene format belongs to the DEM; the report only uses it to label runs and to keep runs with
-// friction below 0.4 out of the master-curve fit (DESIGN.md: the curve holds for mu >= 0.4).
+// friction below 0.4 out of the master-curve fit (docs/physics.md: the curve holds for mu >= 0.4).
 std::optional<double> SceneFriction(const std::string& scene_text) {
   toml::table scene;
   try {

@@ -1,5 +1,6 @@
 // The experiment file (experiment.toml): one description of a physical silo-discharge setup, read
-// by the tracker, the DEM replay and the calibration alike (format in DESIGN.md).
+// by the tracker, the DEM replay and the calibration alike (format in README.md, design in
+// docs/design.md).
 //
 // Values are stored in the file's units (mm, g, kg/m^3) exactly as written; every derived quantity
 // is computed here, in SI, so that no other module re-derives it.

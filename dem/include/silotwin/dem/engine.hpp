@@ -1,4 +1,4 @@
-// silotwin::dem::Engine — a DEM engine for spheres with the Hertz–Mindlin law of DESIGN.md
+// silotwin::dem::Engine — a DEM engine for spheres with the Hertz–Mindlin law of docs/engine.md
 // (LIGGGHTS `model hertz tangential history`), walls, one-DOF bodies, Verlet lists and OpenMP.
 //
 // Contract:

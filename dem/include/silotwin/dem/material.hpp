@@ -1,4 +1,4 @@
-// Materials and the per-pair constants of the Hertz–Mindlin contact law (DESIGN.md, LIGGGHTS
+// Materials and the per-pair constants of the Hertz–Mindlin contact law (docs/engine.md, LIGGGHTS
 // `model hertz tangential history`).
 //
 // A Material is what a user states (Young modulus, Poisson ratio, restitution, friction, rolling

@@ -132,7 +132,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
 
 // Sub-pixel position of the single edge inside samples [first, last] (indices into `profile`):
 // the centroid of the forward differences after subtracting the plateau levels. Exact for an
-// area-sampled edge of any symmetric blur between flat plateaus (DESIGN note in profile.cpp).
+// area-sampled edge of any symmetric blur between flat plateaus (see the note in profile.cpp).
 // `sigma` (optional) receives its standard error for profile noise `noise` per sample.
 double EdgeCentroid(const std::vector<double>& profile, int first, int last, double noise = 0,
                     double* sigma = nullptr);

@@ -1,6 +1,6 @@
 // Synthetic experiment videos with exact ground truth: the tracker's test bench.
 //
-// The scene (DESIGN.md): glass tube with dark walls, the grainy bead column (its texture compresses
+// The scene (our reference apparatus): glass tube with dark walls, the grainy bead column (its texture compresses
 // with the column as it drains), the lighter Plexiglas piston with a faint texture, an optional
 // darker overweight, the empty tube above and the aluminium base plate below. Geometry is rendered
 // area-integrated: every pixel gets the exact fraction of its footprint (the recorded pixel mapped

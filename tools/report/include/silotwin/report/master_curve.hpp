@@ -1,4 +1,4 @@
-// The dissipation master curve W_D* = mu_0 (4 h/Ds + alpha) (DESIGN.md: mu(I) rheology in its
+// The dissipation master curve W_D* = mu_0 (4 h/Ds + alpha) (docs/physics.md: mu(I) rheology in its
 // quasistatic limit over the contact area 2 pi R_s h + alpha pi R_s^2), fitted with Ceres.
 #pragma once
 
