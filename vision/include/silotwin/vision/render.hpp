@@ -1,13 +1,13 @@
 // Synthetic experiment videos with exact ground truth: the tracker's test bench.
 //
-// The scene (our reference apparatus): glass tube with dark walls, the grainy bead column (its texture compresses
-// with the column as it drains), the lighter Plexiglas piston with a faint texture, an optional
-// darker overweight, the empty tube above and the aluminium base plate below. Geometry is rendered
-// area-integrated: every pixel gets the exact fraction of its footprint (the recorded pixel mapped
-// back through roll and distortion) on each side of every face and wall, so sub-pixel positions are
-// true. Effects: Gaussian noise, defocus blur, motion blur (exposure), flicker, compression (H.264,
-// MJPEG, FFV1 or PNG/TIFF sequences), roll, barrel distortion, a clamp in front of the tube,
-// reflection streaks, grains clinging to the glass and shake.
+// The scene (our reference apparatus): glass tube with dark walls, the grainy bead column (its
+// texture compresses with the column as it drains), the lighter Plexiglas piston with a faint
+// texture, an optional darker overweight, the empty tube above and the aluminium base plate below.
+// Geometry is rendered area-integrated: every pixel gets the exact fraction of its footprint (the
+// recorded pixel mapped back through roll and distortion) on each side of every face and wall, so
+// sub-pixel positions are true. Effects: Gaussian noise, defocus blur, motion blur (exposure),
+// flicker, compression (H.264, MJPEG, FFV1 or PNG/TIFF sequences), roll, barrel distortion, a clamp
+// in front of the tube, reflection streaks, grains clinging to the glass and shake.
 #pragma once
 
 #include <filesystem>
