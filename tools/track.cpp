@@ -1,6 +1,7 @@
 // silotwin track VIDEO... --experiment experiment.toml -o RUN.h5 [--csv RUN.csv]: the piston in
 // each video -> h(t), Q(t) (one measurement run per video), plus their average as Q against h when
 // several videos are given.
+#include <cstdio>
 #include <memory>
 
 #include <fmt/format.h>
@@ -20,9 +21,18 @@ struct TrackArgs {
   std::vector<std::string> videos;
   std::string experiment, output, csv;
   double h_step_mm = 1.0;
-  std::optional<double> piston_y_px;
+  std::optional<double> piston_y_px, axis_x_px;
+  std::string roi;
   int max_frames = 0;
 };
+cv::Rect ParseRoi(const std::string& text) {
+  int x = 0, y = 0, w = 0, h = 0;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "%d,%d,%d,%d%c", &x, &y, &w, &h, &tail) != 4 || x < 0 || y < 0 ||
+      w < 8 || h < 8)
+    throw InputError(fmt::format("--roi {}: expected X,Y,W,H in pixels (W, H at least 8)", text));
+  return {x, y, w, h};
+}
 }  // namespace
 
 CommandRunner SetupTrack(CLI::App& cmd) {
@@ -36,6 +46,8 @@ CommandRunner SetupTrack(CLI::App& cmd) {
       ->check(CLI::PositiveNumber);
   cmd.add_option("--piston-y-px", a->piston_y_px,
                  "approximate row of the piston's bottom face in frame 0 (if detection fails)");
+  cmd.add_option("--roi", a->roi, "X,Y,W,H: the region of the frame holding the tube (pixels)");
+  cmd.add_option("--axis-x", a->axis_x_px, "column of the tube's axis (ideal image, pixels)");
   cmd.add_option("--max-frames", a->max_frames, "track at most this many frames per video");
   cmd.footer(
       "Examples:\n"
@@ -50,12 +62,16 @@ CommandRunner SetupTrack(CLI::App& cmd) {
   return [a]() {
     const Experiment e = LoadExperiment(a->experiment);
     std::vector<Run> runs;
+    std::vector<std::string> untrusted;
     for (const std::string& v : a->videos) {
       vision::TrackOptions opt;
       opt.piston_y_hint_px = a->piston_y_px;
       opt.max_frames = a->max_frames;
+      opt.axis_x_px = a->axis_x_px;
+      if (!a->roi.empty()) opt.roi = ParseRoi(a->roi);
       const vision::TrackResult tr = vision::TrackVideo(v, e, opt);
       if (!tr.damage.empty()) spdlog::warn("{}", tr.damage);
+      for (const std::string& w : tr.warnings) spdlog::warn("{}", w);
       std::string name = std::filesystem::path(v).stem().string();
       for (const Run& r : runs)
         if (r.name == name) name += fmt::format("_{}", runs.size());
@@ -70,6 +86,9 @@ CommandRunner SetupTrack(CLI::App& cmd) {
           "{:.3f} s, refinement {:.3f} s",
           v, tr.wall_seconds, tr.setup_seconds, tr.decode_seconds, tr.frame_work_seconds,
           tr.refine_seconds);
+      spdlog::info("{}: {}", v, vision::FlagSummary(run));
+      if (std::string why = vision::TrustProblem(run); !why.empty())
+        untrusted.push_back(fmt::format("{}: no trustworthy track: {}", v, why));
       runs.push_back(std::move(run));
     }
     if (runs.size() >= 2) {
@@ -80,7 +99,9 @@ CommandRunner SetupTrack(CLI::App& cmd) {
     WriteRuns(a->output, runs);
     if (!a->csv.empty()) WriteCsv(a->csv, runs.front());
     spdlog::info("wrote {} run(s) to {}", runs.size(), a->output);
-    return kExitOk;
+    // The outputs are written (nothing is lost, every frame flagged), but the run failed.
+    for (const std::string& u : untrusted) spdlog::error("{}", u);
+    return untrusted.empty() ? kExitOk : kExitRunFailure;
   };
 }
 

@@ -5,9 +5,12 @@ add_library(silotwin_vision
   src/camera.cpp
   src/camera_calibration.cpp
   src/flow_rate.cpp
+  src/piston_tracker.cpp
   src/profile.cpp
+  src/refinement.cpp
   src/render.cpp
   src/render_checkerboard.cpp
+  src/scene.cpp
   src/track.cpp
   src/video_source.cpp)
 target_include_directories(silotwin_vision PUBLIC include)

@@ -122,8 +122,9 @@ FlowEstimate EstimateFlowRate(const std::vector<double>& t, const std::vector<do
 
 const char* FlagLegend() {
   return "bit flags: 1 before the start (at rest), 2 start transient, 4 end transient, 8 after the "
-         "end (at rest), 16 not tracked, 32 low quality (under half of the piston's rows fit); 0 = "
-         "steady flow";
+         "end (at rest), 16 not tracked, 32 low confidence (under half), 64 moving up, 128 a jump "
+         "beyond what the flow allows, 256 the piston's bottom face hidden (h carried by its top "
+         "face), 512 its top face hidden; 0 = steady flow";
 }
 
 DischargePhases DetectPhases(const std::vector<double>& t, const std::vector<double>& h,

@@ -381,7 +381,22 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     }
   }
 
-  // 2) Gauss-Newton on (d, a, b) with Tukey reweighting (IRLS).
+  // 2) Gauss-Newton on (d, a, b) -- and the levels beyond the faces, ct and cb, where they are
+  // free -- with Tukey reweighting (IRLS).
+  const bool free_top = std::isfinite(params.top_face);
+  const bool free_levels = free_top || std::isfinite(params.bottom_face);
+  const double face_sigma = std::hypot(params.face_sigma, params.blur_rows / std::sqrt(12.0));
+  // Share of the pixel at reference row x beyond each face, and its derivative in x.
+  auto beyond_top = [&](double x) {
+    return free_top ? PixelBlurredStep(params.top_face - x, face_sigma) : 0.0;
+  };
+  auto beyond_bottom = [&](double x) {
+    return std::isfinite(params.bottom_face) ? PixelBlurredStep(x - params.bottom_face, face_sigma)
+                                             : 0.0;
+  };
+  auto slope_of = [](const auto& f, double x) { return (f(x + 1e-3) - f(x - 1e-3)) / 2e-3; };
+  const int np = free_levels ? 5 : 3;
+  double ct = 0, cb = 0;
   Registration r;
   r.shift = best_d;
   r.gain = best_gain;
@@ -396,7 +411,9 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
     for (int k = k0; k <= k1; ++k) {
       const double x = current_origin + k - r.shift;
-      res[static_cast<std::size_t>(k - k0)] = cur(k) - (r.gain * ref_value(x) + r.offset);
+      double m = r.gain * ref_value(x) + r.offset;
+      if (free_levels) m += ct * beyond_top(x) + cb * beyond_bottom(x);
+      res[static_cast<std::size_t>(k - k0)] = cur(k) - m;
     }
     // robust scale: 1.4826 MAD of the residuals (recomputed every iteration, floored)
     std::vector<double> absr;
@@ -407,7 +424,8 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     // The floor keeps a near-perfect fit (clean video) from calling its own edges outliers.
     scale = std::max(1.4826 * absr[absr.size() / 2], params.noise_floor);
     const double c = params.tukey_c * (it < 3 ? 4.0 : 1.0);  // wide at first: far from the fit
-    double A[3][3] = {}, g[3] = {};
+    cv::Matx<double, 5, 5> A = cv::Matx<double, 5, 5>::zeros();
+    cv::Vec<double, 5> g = cv::Vec<double, 5>::all(0.0);
     double wsum = 0, wres2 = 0, truncated2 = 0;
     int inliers = 0, used = 0;
     for (int k = k0; k <= k1; ++k) {
@@ -420,24 +438,33 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
       const double x = current_origin + k - r.shift;
-      const double J[3] = {r.gain * ref_slope(x), ref_value(x), 1.0};
-      for (int i = 0; i < 3; ++i) {
+      double J[5] = {r.gain * ref_slope(x), ref_value(x), 1.0, 0.0, 0.0};
+      if (free_levels) {
+        J[0] += ct * slope_of(beyond_top, x) + cb * slope_of(beyond_bottom, x);
+        J[3] = beyond_top(x), J[4] = beyond_bottom(x);
+      }
+      for (int i = 0; i < np; ++i) {
         g[i] += w * J[i] * e;
-        for (int j = 0; j < 3; ++j) A[i][j] += w * J[i] * J[j];
+        for (int j = 0; j < np; ++j) A(i, j) += w * J[i] * J[j];
       }
       wsum += w, wres2 += w * e * e;
     }
     if (inliers < 6) return std::nullopt;
-    cv::Matx33d M(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
-    cv::Vec3d step;
-    if (!cv::solve(M, cv::Vec3d(g[0], g[1], g[2]), step, cv::DECOMP_CHOLESKY)) return std::nullopt;
-    // residual e = P - (a R(y - d) + b): de/dd = a R', de/da = -R, de/db = -1
+    // Without free levels their rows and columns are zero: the identity keeps M invertible.
+    for (int i = 0; i < 5; ++i)
+      if (A(i, i) == 0) A(i, i) = 1;
+    cv::Vec<double, 5> step;
+    if (!cv::solve(A, g, step, cv::DECOMP_CHOLESKY)) return std::nullopt;
+    // residual e = P - (a R(y - d) + b + ct Ut + cb Ub): de/dd = a R' + ct Ut' + cb Ub',
+    // de/da = -R, de/db = -1, de/dc = -U
     r.shift -= step[0];
     r.gain += step[1];
     r.offset += step[2];
+    ct += step[3];
+    cb += step[4];
     r.iterations = it + 1;
-    const double sigma2 = wres2 / std::max(1.0, wsum - 3.0);
-    const cv::Matx33d cov = M.inv(cv::DECOMP_CHOLESKY) * sigma2;
+    const double sigma2 = wres2 / std::max(1.0, wsum - np);
+    const cv::Matx<double, 5, 5> cov = A.inv(cv::DECOMP_CHOLESKY) * sigma2;
     r.shift_sigma = std::sqrt(std::max(0.0, cov(0, 0)));
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);
@@ -534,9 +561,7 @@ double EdgeMidCrossing(const std::vector<double>& s, double origin, double spaci
 
 namespace silotwin::vision {
 
-namespace {
-// Pixel-box average of a unit step blurred by a Gaussian of sigma, at offset t from the edge.
-double SampledBlurredStep(double t, double sigma) {
+double PixelBlurredStep(double t, double sigma) {
   auto integral = [sigma](double u) {  // integral of Phi(u' / sigma) du' up to u
     if (sigma <= 1e-6) return std::max(0.0, u);
     const double z = u / sigma;
@@ -545,9 +570,9 @@ double SampledBlurredStep(double t, double sigma) {
   };
   return integral(t + 0.5) - integral(t - 0.5);
 }
-}  // namespace
 
-double FitBlurredEdge(const CubicSpline& profile, double near, double half_width) {
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width,
+                      double* sigma_out) {
   constexpr double kStep = 0.1;  // samples of the continuous profile, rows
   std::vector<double> xs, vs;
   for (double x = near - half_width; x <= near + half_width + 1e-9; x += kStep) {
@@ -559,7 +584,7 @@ double FitBlurredEdge(const CubicSpline& profile, double near, double half_width
     cv::Matx33d M = cv::Matx33d::zeros();
     cv::Vec3d g(0, 0, 0);
     for (std::size_t i = 0; i < xs.size(); ++i) {
-      const cv::Vec3d f(1.0, xs[i], SampledBlurredStep(xs[i] - c, sigma));
+      const cv::Vec3d f(1.0, xs[i], PixelBlurredStep(xs[i] - c, sigma));
       M += f * f.t();
       g += f * vs[i];
     }
@@ -567,7 +592,7 @@ double FitBlurredEdge(const CubicSpline& profile, double near, double half_width
     if (!cv::solve(M, g, p, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::infinity();
     double s = 0;
     for (std::size_t i = 0; i < xs.size(); ++i) {
-      const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * SampledBlurredStep(xs[i] - c, sigma));
+      const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * PixelBlurredStep(xs[i] - c, sigma));
       s += r * r;
     }
     return s;
@@ -590,6 +615,7 @@ double FitBlurredEdge(const CubicSpline& profile, double near, double half_width
     }
   }
   if (std::abs(bc) >= reach - 1e-6) return std::numeric_limits<double>::quiet_NaN();
+  if (sigma_out) *sigma_out = bs;
   return near + bc;
 }
 

@@ -43,8 +43,14 @@ enum FrameFlag : int {
   kEndTransient = 4,
   kAfterEnd = 8,
   kNotTracked = 16,
-  kLowQuality = 32,
+  kLowQuality = 32,  // confidence under one half
+  kMovingUp = 64,
+  kJump = 128,
+  kBottomHidden = 256,
+  kTopHidden = 512,
 };
+// Flags that make a frame's h untrustworthy (a hidden face is flagged but carried).
+constexpr int kUntrusted = kNotTracked | kLowQuality | kMovingUp | kJump;
 const char* FlagLegend();
 
 struct DischargePhases {

@@ -120,6 +120,14 @@ struct RegistrationParams {
   double blur_rows = 0;       // motion blur of this frame: box length in rows (see BoxBlur)
   double noise_floor = 0.01;  // least robust scale (intensity 0..1), ~2.5 8-bit levels: keeps
                               // interpolation error at sharp faces from counting as outliers
+  // Free levels beyond the faces: what lies above the piston's top face (the empty tube, the
+  // background seen through it) and below its bottom face (the column, its grains rearranging)
+  // does not move with the piston, so each gets its own additive level, entering every row by
+  // the share of the row beyond that face (PixelBlurredStep of width face_sigma). Reference rows
+  // of the faces; NaN: off (one gain and offset for the whole window).
+  double top_face = std::numeric_limits<double>::quiet_NaN();
+  double bottom_face = std::numeric_limits<double>::quiet_NaN();
+  double face_sigma = 0.7;  // rows
 };
 
 // Registers `current` (samples at rows current_origin + k) to the reference over the reference
@@ -148,8 +156,13 @@ double EdgeMidCrossing(const std::vector<double>& samples, double origin, double
 // step (pixel box) blurred by a Gaussian of fitted width, A + B (y - near) + C S_sigma(y - c). The
 // line takes up the plateaus' texture and tilt, the blur any symmetric defocus, so the edge is
 // found where the step is, not where the profile crosses a level that texture moves. NaN if the
-// best fit puts the edge at the border of the search.
-double FitBlurredEdge(const CubicSpline& profile, double near, double half_width = 3.5);
+// best fit puts the edge at the border of the search. `sigma_out`: the fitted blur.
+double FitBlurredEdge(const CubicSpline& profile, double near, double half_width = 3.5,
+                      double* sigma_out = nullptr);
+
+// Pixel-box average of a unit step blurred by a Gaussian of `sigma` rows, at offset t from the
+// edge (0 far before it, 1 far beyond).
+double PixelBlurredStep(double t, double sigma);
 
 // Robust noise of a profile: 1.4826 MAD of second differences / sqrt(6) over [first, last].
 double ProfileNoise(const std::vector<double>& profile, int first, int last);
