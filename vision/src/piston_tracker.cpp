@@ -102,10 +102,12 @@ struct PistonTracker::State {
 
   // The column below the piston does not move with it, nor does the empty tube above it; an
   // overweight on it does.
+  bool free_levels = true;  // until the frames show they do not need them (ChooseLevelModel)
   void SetFaces() {
-    piston_params.bottom_face = bottom;
-    piston_params.top_face = e.piston.overweight_g > 0 ? kNaN : top;
+    piston_params.bottom_face = free_levels ? bottom : kNaN;
+    piston_params.top_face = free_levels && e.piston.overweight_g <= 0 ? top : kNaN;
   }
+  void ChooseLevelModel();
   scene::PistonGuess FindScene(const cv::Mat& ideal, const std::vector<scene::Segment>& segs);
   void FindFaces(const scene::PistonGuess& guess);
   void FindBase(const cv::Mat& ideal, const std::vector<scene::Segment>& segs,
@@ -230,7 +232,7 @@ void PistonTracker::Init(const Frame& first, double full_scale, const std::strin
   sp.min_length = s.e.camera.mm_per_px
                       ? static_cast<int>(0.5 * s.e.piston.diameter_mm / *s.e.camera.mm_per_px)
                       : std::max(16, size.width / 40);
-  const auto segs = scene::HorizontalSegments(ideal, sp, s.e.camera.roll_deg == 0.0);
+  const auto segs = scene::HorizontalSegments(ideal, sp);
   const scene::PistonGuess guess = s.FindScene(ideal, segs);
 
   SceneCalibration& cal = s.result.calibration;
@@ -496,12 +498,38 @@ void PistonTracker::State::CheckFaces() {
   }
 }
 
+// Free levels beyond the faces cost precision where they are not needed (a column that moves with
+// the piston near it, a uniform empty tube), and remove a bias where they are (the background
+// seen through the tube, grains rearranging under the piston). The piston's motion is smooth (Q
+// changes over seconds, not frames), so the model whose shifts jitter less from frame to frame
+// (median |second difference|) is the one that follows the piston rather than its surroundings.
+void PistonTracker::State::ChooseLevelModel() {
+  Registrations fixed = piston_regs;
+  RegistrationParams p = piston_params;
+  p.top_face = p.bottom_face = kNaN;
+  refinement::Reregister(piston_ref, piston_win, piston_profiles, fixed, piston_blur, p);
+  auto jitter = [](const Registrations& r) {
+    std::vector<double> d;
+    for (std::size_t i = 1; i + 1 < r.size(); ++i)
+      if (r[i - 1] && r[i] && r[i + 1])
+        d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
+    if (d.empty()) return 0.0;
+    std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+    return d[d.size() / 2];
+  };
+  if (jitter(piston_regs) < jitter(fixed)) return;
+  free_levels = false;
+  SetFaces();
+  piston_regs = std::move(fixed);
+}
+
 void PistonTracker::Refine() {
   State& s = *s_;
   const auto refine_start = Clock::now();
   s.piston_blur.assign(s.piston_profiles.size(), 0.0);
   refinement::RepairOutliers(s.piston_ref, s.piston_win, s.piston_profiles, s.piston_regs,
                              s.piston_blur, s.piston_params);
+  s.ChooseLevelModel();
   s.result.exposure = s.FitExposure();
   std::vector<double> ref_samples;
   double ref_origin = 0, spacing = 0.25;

@@ -49,7 +49,7 @@ double RobustNoise(const cv::Mat& g) {
 
 }  // namespace
 
-std::vector<Segment> HorizontalSegments(const cv::Mat& ideal, const SegmentParams& p, bool) {
+std::vector<Segment> HorizontalSegments(const cv::Mat& ideal, const SegmentParams& p) {
   const cv::Rect region = p.region & cv::Rect(0, 0, ideal.cols, ideal.rows - 1);
   std::vector<Segment> out;
   if (region.width < p.min_length || region.height < 4) return out;
@@ -69,7 +69,7 @@ std::vector<Segment> HorizontalSegments(const cv::Mat& ideal, const SegmentParam
         start = -1, sum = 0;
       };
       for (int x = 0; x < g.cols; ++x) {
-        const float v = sign * row[x];
+        const float v = static_cast<float>(sign) * row[x];
         if (v > threshold) {
           if (start < 0) start = x;
           last = x;

@@ -42,10 +42,9 @@ struct SegmentParams {
   int max_length = 100000;  // px
   int max_gap = 3;          // columns below the threshold a run may bridge
 };
-// Horizontal edge segments: runs of columns where |I(y+1) - I(y)| (smoothed over 5 columns, the
-// largest of 3 neighbouring rows where the roll is unknown) stays above 5 robust noise levels.
-std::vector<Segment> HorizontalSegments(const cv::Mat& ideal, const SegmentParams& p,
-                                        bool tolerate_roll);
+// Horizontal edge segments: runs of columns where the vertical gradient (summed over 3 rows,
+// averaged over 7 columns) keeps one sign above 5 robust noise levels.
+std::vector<Segment> HorizontalSegments(const cv::Mat& ideal, const SegmentParams& p);
 
 struct PistonGuess {
   Segment top, bottom;

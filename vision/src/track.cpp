@@ -238,7 +238,7 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
   run.numbers["edge_fit_residual"] = tr.edge_fit_residual;
   int flagged = 0;
   for (int f : tracker_flags) flagged += f != 0;
-  run.numbers["flagged_share"] = n ? static_cast<double>(flagged) / n : 0.0;
+  run.numbers["flagged_share"] = n ? flagged / static_cast<double>(n) : 0.0;
   return run;
 }
 

@@ -40,7 +40,7 @@ namespace silotwin::vision {
 
 struct TrackOptions {
   double band_fraction = 0.7;  // of the piston's width averaged into the profile
-  int face_margin_px = 2;      // rows beyond each face in the registration window
+  int face_margin_px = 4;      // rows beyond each face in the registration window
   RegistrationParams registration;
   std::optional<double> piston_y_hint_px;  // approximate bottom-face row in frame 0
   std::optional<cv::Rect> roi;             // --roi: where the tube is (recorded image)
