@@ -67,23 +67,28 @@ TEST_F(TrackInputs, OneFrameVideoTracksThePistonButRefusesAFlowRate) {
   EXPECT_THROW(MakeMeasurementRun(tr, e, "one"), InputError);
 }
 
-TEST_F(TrackInputs, WrongScaleInTheExperimentFileIsAnErrorNamingTheKeys) {
+// The experiment file is the user's word: a scale the image contradicts is used, with a warning
+// that gives both numbers (issue 16), and the piston is still found (by its shape).
+TEST_F(TrackInputs, WrongScaleInTheExperimentFileWarnsWithBothNumbersAndIsUsed) {
   const Experiment e = testing::TestExperiment();
   RenderSettings s = testing::SmallCamera();
   s.duration_s = 0.2;
   const auto path = dir_ / "scale.mkv";
-  RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, path);
-  // The file claims 0.30 mm/px: the tube would be 133 px wide, the video shows 89 px.
+  const silotwin::Run truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, path);
+  // The file claims 0.30 mm/px: the piston would be 123 px tall, the video shows 82 px.
   const Experiment wrong = ParseExperiment(
       testing::ExperimentText(false, 0.0, "mm_per_px = 0.30\nbase_y_px = 490.0\n"), "wrong.toml");
-  try {
-    TrackVideo(path, wrong);
-    FAIL() << "no error";
-  } catch (const InputError& err) {
-    const std::string m = err.what();
-    EXPECT_NE(m.find("mm_per_px"), std::string::npos) << m;
-    EXPECT_NE(m.find("diameter_mm"), std::string::npos) << m;
-  }
+  const TrackResult tr = TrackVideo(path, wrong);
+  ASSERT_EQ(tr.warnings.size(), 1u);
+  const std::string& m = tr.warnings.front();
+  EXPECT_NE(m.find("mm_per_px = 0.3"), std::string::npos) << m;
+  EXPECT_NE(m.find("height_mm"), std::string::npos) << m;
+  EXPECT_NE(m.find("mm_per_px = 0.4"), std::string::npos) << m;  // the image's own estimate
+  EXPECT_EQ(tr.calibration.mm_per_px, 0.30);
+  EXPECT_EQ(tr.calibration.scale_source, "experiment");
+  const auto& yt = truth.at("piston_y_px").values;
+  for (const auto& f : tr.frames)
+    EXPECT_NEAR(f.piston_y_px, yt[static_cast<std::size_t>(f.frame)], 0.2) << "frame " << f.frame;
 }
 
 TEST_F(TrackInputs, SixteenBitImageSequenceMatchesTheTruth) {

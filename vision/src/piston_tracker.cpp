@@ -491,8 +491,11 @@ void PistonTracker::State::CheckFaces() {
     };
     f.bottom_visible = visible(bottom);
     f.top_visible = visible(top);
-    f.confidence =
-        reg->inlier_fraction * std::min(1.0, typical / std::max(reg->residual_rms, 1e-9));
+    // a residual above the typical frame's lowers it, once above a gray level or so (on clean
+    // video residuals of a tenth of a level vary by factors without meaning anything)
+    const double floor = 0.5 * opt.registration.noise_floor;
+    f.confidence = reg->inlier_fraction *
+                   std::min(1.0, std::max(typical, floor) / std::max(reg->residual_rms, floor));
     if (!f.bottom_visible || !f.top_visible) f.confidence *= 0.6;
     if (!f.bottom_visible && !f.top_visible) f.confidence = 0;
   }
