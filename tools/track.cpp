@@ -12,6 +12,7 @@
 #include "silotwin/core/experiment.hpp"
 #include "silotwin/core/timeseries.hpp"
 #include "silotwin/vision/flow_rate.hpp"
+#include "silotwin/vision/overlay.hpp"
 #include "silotwin/vision/track.hpp"
 
 namespace silotwin::cli {
@@ -22,7 +23,8 @@ struct TrackArgs {
   std::string experiment, output, csv;
   double h_step_mm = 1.0;
   std::optional<double> piston_y_px, axis_x_px;
-  std::string roi;
+  std::string roi, overlay;
+  bool inspect = false;
   int max_frames = 0;
 };
 cv::Rect ParseRoi(const std::string& text) {
@@ -48,6 +50,11 @@ CommandRunner SetupTrack(CLI::App& cmd) {
                  "approximate row of the piston's bottom face in frame 0 (if detection fails)");
   cmd.add_option("--roi", a->roi, "X,Y,W,H: the region of the frame holding the tube (pixels)");
   cmd.add_option("--axis-x", a->axis_x_px, "column of the tube's axis (ideal image, pixels)");
+  cmd.add_flag(
+      "--inspect", a->inspect,
+      "draw what frame 0's scene search found on the first frame into -o (a PNG) and stop");
+  cmd.add_option("--overlay", a->overlay,
+                 "also write the (first) video with the faces, base row and h(t) drawn (.mp4)");
   cmd.add_option("--max-frames", a->max_frames, "track at most this many frames per video");
   cmd.footer(
       "Examples:\n"
@@ -61,15 +68,26 @@ CommandRunner SetupTrack(CLI::App& cmd) {
       "run 'average' (h_mm, Q_per_s, Q_std_per_s, Q_sem_per_s, n_repeats).");
   return [a]() {
     const Experiment e = LoadExperiment(a->experiment);
-    std::vector<Run> runs;
-    std::vector<std::string> untrusted;
-    for (const std::string& v : a->videos) {
+    auto options = [&] {
       vision::TrackOptions opt;
       opt.piston_y_hint_px = a->piston_y_px;
       opt.max_frames = a->max_frames;
       opt.axis_x_px = a->axis_x_px;
       if (!a->roi.empty()) opt.roi = ParseRoi(a->roi);
-      const vision::TrackResult tr = vision::TrackVideo(v, e, opt);
+      return opt;
+    };
+    if (a->inspect) {
+      if (a->videos.size() != 1) throw InputError("--inspect: give one video");
+      const auto r = vision::InspectFirstFrame(a->videos.front(), e, options(), a->output);
+      for (const std::string& w : r.warnings) spdlog::warn("{}", w);
+      spdlog::info("{}: {}; drawn on frame 0 in {}", a->videos.front(), r.calibration.Summary(),
+                   a->output);
+      return kExitOk;
+    }
+    std::vector<Run> runs;
+    std::vector<std::string> untrusted;
+    for (const std::string& v : a->videos) {
+      const vision::TrackResult tr = vision::TrackVideo(v, e, options());
       if (!tr.damage.empty()) spdlog::warn("{}", tr.damage);
       for (const std::string& w : tr.warnings) spdlog::warn("{}", w);
       std::string name = std::filesystem::path(v).stem().string();
@@ -89,6 +107,10 @@ CommandRunner SetupTrack(CLI::App& cmd) {
       spdlog::info("{}: {}", v, vision::FlagSummary(run));
       if (std::string why = vision::TrustProblem(run); !why.empty())
         untrusted.push_back(fmt::format("{}: no trustworthy track: {}", v, why));
+      if (!a->overlay.empty() && runs.empty()) {
+        vision::WriteOverlayVideo(v, e, tr, run, a->overlay);
+        spdlog::info("{}: overlay in {}", v, a->overlay);
+      }
       runs.push_back(std::move(run));
     }
     if (runs.size() >= 2) {

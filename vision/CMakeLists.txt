@@ -5,6 +5,7 @@ add_library(silotwin_vision
   src/camera.cpp
   src/camera_calibration.cpp
   src/flow_rate.cpp
+  src/overlay.cpp
   src/piston_tracker.cpp
   src/profile.cpp
   src/refinement.cpp

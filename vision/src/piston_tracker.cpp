@@ -258,6 +258,7 @@ void PistonTracker::Init(const Frame& first, double full_scale, const std::strin
   // sudden stop (a forced discharge moves ~10 rows per frame and starts within one frame).
   s.wide_search =
       std::max(s.search, static_cast<int>(0.5 * (s.piston_win.last - s.piston_win.first)));
+  s.Calibrate();  // from frame 0's faces; Refine calibrates again from the refined ones
   s.result.setup_seconds = Seconds(Clock::now() - s.start);
   Update(first);
 }
