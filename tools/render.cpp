@@ -110,6 +110,11 @@ CommandRunner SetupRender(CLI::App& cmd) {
   cmd.add_option("--streaks", a->s.streaks, "number of reflection streaks on the glass");
   cmd.add_option("--clinging-grains", a->s.clinging_grains, "grains stuck to the front glass");
   cmd.add_option("--shake", a->s.shake_px, "rig shake amplitude, px");
+  cmd.add_flag("--glass", a->s.glass,
+               "a lab video's look: transparent glass tube, background through it, glare");
+  cmd.add_flag("--ruler", a->s.ruler, "--glass: a ruler beside the tube");
+  cmd.add_flag("--rod", a->s.rod, "--glass: a lab stand's rod and arm behind the tube");
+  cmd.add_option("--vignetting", a->s.vignetting, "relative loss of light in the corners (0..1)");
   cmd.add_option("--lead-in-s", a->s.lead_in_s, "seconds at rest before the trajectory");
   cmd.add_option("--tail-s", a->s.tail_s, "seconds at rest after it");
   cmd.add_option("--seed", a->s.seed, "random seed (texture, noise)");

@@ -26,6 +26,13 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
+double Median(std::vector<double> v) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+  if (v.empty()) return kNaN;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
 // The strongest edge of the axial profile within `reach` rows of `row`, sub-pixel by the edge
 // centroid; NaN if there is none.
 double FaceNear(const std::vector<double>& p, double row, int reach, double noise, double* sigma) {
@@ -119,6 +126,7 @@ struct PistonTracker::State {
   void LocateFaces(const std::vector<double>& ref_samples, double ref_origin, double spacing);
   void Calibrate();
   void CheckFaces();
+  double FaceResidual(std::size_t i, double face) const;
 };
 
 std::unique_ptr<PistonTracker> PistonTracker::Create(const Experiment& e, const Params& params) {
@@ -446,6 +454,23 @@ void PistonTracker::State::Calibrate() {
   }
 }
 
+// Mean |residual| of frame i's rows within 1.5 rows of `face` (reference rows) against the
+// reference at its registration; NaN if it has none there.
+double PistonTracker::State::FaceResidual(std::size_t i, double face) const {
+  const Registration& reg = *piston_regs[i];
+  const BoxBlur box(piston_blur.empty() ? 0.0 : piston_blur[i]);
+  const StoredProfile& p = piston_profiles[i];
+  double sum = 0;
+  int n = 0;
+  for (std::size_t k = 0; k < p.values.size(); ++k) {
+    const double x = p.origin + static_cast<double>(k) - reg.shift;
+    if (std::abs(x - face) > 1.5 || !std::isfinite(p.values[k])) continue;
+    sum += std::abs(p.values[k] - (reg.gain * box.Value(piston_ref, x) + reg.offset));
+    ++n;
+  }
+  return n > 0 ? sum / n : kNaN;
+}
+
 // Each frame's faces: rows within 1.5 of a face that do not fit the reference (beyond the Tukey
 // cutoff on average) hide that face (a clamp in front of the tube). With one face hidden the
 // shift is carried by the other and the piston's body (the piston is rigid), and flagged.
@@ -453,14 +478,14 @@ void PistonTracker::State::CheckFaces() {
   std::vector<double> residuals;
   for (const auto& r : piston_regs)
     if (r) residuals.push_back(r->residual_rms);
-  double typical = 1e-3;
-  if (!residuals.empty()) {
-    std::nth_element(residuals.begin(), residuals.begin() + static_cast<long>(residuals.size() / 2),
-                     residuals.end());
-    typical = std::max(typical, residuals[residuals.size() / 2]);
-  }
+  const double typical = residuals.empty() ? 1e-3 : std::max(1e-3, Median(residuals));
   const double contrast = std::abs(piston_ref.value(bottom + 2.5) - piston_ref.value(bottom - 2.5));
   result.edge_fit_residual = contrast > 0 ? typical / contrast : kNaN;
+  std::vector<double> face_bottom(piston_regs.size(), kNaN), face_top(piston_regs.size(), kNaN);
+  for (std::size_t i = 0; i < piston_regs.size(); ++i)
+    if (piston_regs[i])
+      face_bottom[i] = FaceResidual(i, bottom), face_top[i] = FaceResidual(i, top);
+  const double typical_bottom = Median(face_bottom), typical_top = Median(face_top);
   for (std::size_t i = 0; i < piston_regs.size(); ++i) {
     TrackedFrame& f = result.frames[i];
     const auto& reg = piston_regs[i];
@@ -475,23 +500,12 @@ void PistonTracker::State::CheckFaces() {
     f.piston_y_err_px = reg->shift_sigma;
     f.inlier_fraction = reg->inlier_fraction;
     f.residual_rms = reg->residual_rms;
-    const BoxBlur box(piston_blur.empty() ? 0.0 : piston_blur[i]);
+    // hidden: beyond the Tukey cutoff, and far above what the face shows in the typical frame
+    // (a face's rows always fit a little worse than the body's: the levels beside it change)
     const double cutoff =
         opt.registration.tukey_c * std::max(reg->residual_rms, opt.registration.noise_floor);
-    auto visible = [&](double face) {
-      double sum = 0;
-      int n = 0;
-      const StoredProfile& p = piston_profiles[i];
-      for (std::size_t k = 0; k < p.values.size(); ++k) {
-        const double x = p.origin + static_cast<double>(k) - reg->shift;
-        if (std::abs(x - face) > 1.5 || !std::isfinite(p.values[k])) continue;
-        sum += std::abs(p.values[k] - (reg->gain * box.Value(piston_ref, x) + reg->offset));
-        ++n;
-      }
-      return n > 0 && sum / n < cutoff;
-    };
-    f.bottom_visible = visible(bottom);
-    f.top_visible = visible(top);
+    f.bottom_visible = face_bottom[i] < std::max(cutoff, 4 * typical_bottom);
+    f.top_visible = face_top[i] < std::max(cutoff, 4 * typical_top);
     // a residual above the typical frame's lowers it, once above a gray level or so (on clean
     // video residuals of a tenth of a level vary by factors without meaning anything)
     const double floor = 0.5 * opt.registration.noise_floor;

@@ -278,6 +278,7 @@ class SceneRenderer {
     }
     roi_ = cv::Rect(cv::Point(std::max(0, static_cast<int>(xmin) - 2), 0),
                     cv::Point(std::min(size.width, static_cast<int>(xmax) + 3), size.height));
+    if (s.glass) roi_ = cv::Rect(cv::Point(0, 0), size);  // the background is everywhere
     ideal_.create(roi_.size(), CV_64FC2);
     footprint_.create(roi_.size(), CV_64FC2);
     const double c = std::abs(std::cos(camera.roll_rad())),
@@ -292,6 +293,14 @@ class SceneRenderer {
       }
     std::uniform_real_distribution<double> uni(0, 1);
     for (int i = 0; i < s.streaks; ++i) streak_x_.push_back((uni(rng) * 1.6 - 0.8) * r_in_);
+    if (s.glass) {
+      // glare of the lamps on the front of the glass: two thin streaks left of the axis
+      streak_x_.push_back(-0.55 * r_in_);
+      streak_x_.push_back(-0.62 * r_in_);
+      const double w_mm = size.width * mmpp_ + 20, h_mm = size.height * mmpp_ + 20;
+      background_tex_ = MakeTexture(2 * w_mm, h_mm, 12.0, mmpp_, rng);
+      background_tex_.z0_mm = -(size.height - base_y_) * mmpp_ - 10;
+    }
     for (int i = 0; i < s.clinging_grains; ++i) {
       const double z = 35.0 + uni(rng) * (h0 - 35.0 + e.piston.height_mm);
       grains_.push_back({axis_x_ + (uni(rng) * 1.8 - 0.9) * r_in_, base_y_ - z / mmpp_,
@@ -362,6 +371,18 @@ class SceneRenderer {
             plate * (0.88 + 0.01 * std::sin((y_base - y) * mmpp_ * 7.0)) + under * 0.15;
         double value = inside * (in_v + plate_v) + glass * (above_base * 0.28 + plate_v) +
                        outside * (above_base * 0.50 + plate_v);
+        if (s_.glass) {
+          // the background (static: it is not on the rig) behind everything not opaque
+          const double bg = Background(ip[u][0], y);
+          const double wall_edges = std::exp(-0.5 * std::pow((std::abs(x) - r_in_) / 0.6, 2)) +
+                                    std::exp(-0.5 * std::pow((std::abs(x) - r_out_) / 0.6, 2));
+          const double empty = inside * c_ow + (overweight_px_ > 0 ? 0.0 : inside * (c_top - c_ow));
+          value = inside * (in_v - c_ow * empty_v -
+                            (overweight_px_ > 0 ? 0.0 : (c_top - c_ow) * empty_v) + plate_v) +
+                  empty * 0.92 * bg + glass * (above_base * 0.85 * bg + plate_v) +
+                  outside * (above_base * bg + plate_v) -
+                  above_base * 0.18 * std::min(1.0, wall_edges);
+        }
         for (double sx : streak_x_) {  // reflections: bright, slightly slanted bands on the glass
           const double d = (x - sx - 0.05 * (y - base_y_)) * mmpp_ / 0.8;
           value += inside * above_base * 0.12 * std::exp(-0.5 * d * d);
@@ -381,11 +402,38 @@ class SceneRenderer {
   }
 
  private:
+  // The lab behind the tube in glass mode: blotchy light, grid lines of a panel every 50 mm, a
+  // ruler beside the tube and a stand's rod with an arm (ideal-image x, y).
+  double Background(double x_px, double y_px) const {
+    const double x_mm = (x_px - axis_x_) * mmpp_, z_mm = (base_y_ - y_px) * mmpp_;
+    double v = 0.47 + 0.05 * background_tex_.sample(x_mm, z_mm);
+    auto line = [](double d_mm, double w_mm) { return std::exp(-0.5 * std::pow(d_mm / w_mm, 2)); };
+    const double gx = std::remainder(x_mm + 13.0, 50.0), gz = std::remainder(z_mm - 21.0, 50.0);
+    v -= 0.05 * std::max(line(gx, 0.6), line(gz, 0.6));
+    const double r_out_mm = r_out_ * mmpp_;
+    if (s_.ruler) {
+      const double x0 = r_out_mm + 5, x1 = x0 + 10;
+      if (x_mm > x0 && x_mm < x1 && z_mm > 0) {
+        v = 0.80;
+        const double tick = std::abs(std::remainder(z_mm, 1.0));  // mm to the nearest tick
+        const double length = std::abs(std::remainder(z_mm, 5.0)) < 0.5 ? 5.0 : 2.5;
+        if (x_mm < x0 + length) v -= 0.45 * line(tick, 0.12);
+      }
+    }
+    if (s_.rod) {
+      const double xr = -r_out_mm - 35;
+      if (std::abs(x_mm - xr) < 6) v = 0.25 + 0.08 * std::cos((x_mm - xr) / 6 * 1.5);
+      const double arm_z = 0.8 * base_y_ * mmpp_;  // high in the view, above the fill
+      if (x_mm > xr && x_mm < 0.4 * r_out_mm && std::abs(z_mm - arm_z) < 4) v = 0.30;
+    }
+    return v;
+  }
+
   const Experiment& e_;
   const RenderSettings& s_;
   double mmpp_, base_y_, axis_x_;
   const CameraGeometry& camera_;
-  Texture column_tex_, piston_tex_;
+  Texture column_tex_, piston_tex_, background_tex_;
   double h0_ = 0, r_in_ = 0, r_out_ = 0, r_ow_ = 0, piston_px_ = 0, overweight_px_ = 0,
          plate_px_ = 0;
   cv::Rect roi_;
@@ -505,6 +553,15 @@ Run RenderVideo(const Experiment& e, const Trajectory& traj, const RenderSetting
     cv::Mat roi = frame(scene.roi());
     acc.convertTo(roi, CV_64F, gain);
     if (s.blur_sigma_px > 0) cv::GaussianBlur(frame, frame, cv::Size(0, 0), s.blur_sigma_px);
+    if (s.vignetting > 0) {  // cos^4-like fall-off: 1 - v r^2, r in half-diagonals
+      const cv::Point2d c = ImageCentre(size);
+      const double hd2 = std::pow(HalfDiagonal(size), 2);
+      for (int v = 0; v < size.height; ++v) {
+        double* p = frame.ptr<double>(v);
+        for (int u = 0; u < size.width; ++u)
+          p[u] *= 1 - s.vignetting * ((u - c.x) * (u - c.x) + (v - c.y) * (v - c.y)) / hd2;
+      }
+    }
     frame *= full;
     if (s.noise_sigma > 0) {
       const double sigma = s.noise_sigma * full / 255.0;

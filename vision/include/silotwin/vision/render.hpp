@@ -7,7 +7,9 @@
 // recorded pixel mapped back through roll and distortion) on each side of every face and wall, so
 // sub-pixel positions are true. Effects: Gaussian noise, defocus blur, motion blur (exposure),
 // flicker, compression (H.264, MJPEG, FFV1 or PNG/TIFF sequences), roll, barrel distortion, a clamp
-// in front of the tube, reflection streaks, grains clinging to the glass and shake.
+// in front of the tube, reflection streaks, grains clinging to the glass and shake; and the look of
+// a lab video (RenderSettings::glass: a transparent tube before a textured background, glare, a
+// ruler, a stand's rod, vignetting).
 #pragma once
 
 #include <filesystem>
@@ -67,6 +69,14 @@ struct RenderSettings {
   int streaks = 0;          // reflection streaks on the glass
   int clinging_grains = 0;  // grains stuck to the front glass along the piston's path
   double shake_px = 0;      // rig shake amplitude (pixels, both axes)
+  // The real apparatus's look (issue 16): a transparent glass tube (thin wall edges, the textured
+  // background with its grid lines seen through the empty tube, two glare streaks on the glass),
+  // the whole frame rendered; optionally a ruler beside the tube, a lab stand's rod with an arm
+  // behind it, and vignetting (relative loss of light in the corners).
+  bool glass = false;
+  bool ruler = false;
+  bool rod = false;
+  double vignetting = 0;
   unsigned seed = 1;
 };
 
