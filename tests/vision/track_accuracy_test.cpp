@@ -81,8 +81,9 @@ const Case kCases[] = {
     // face passes behind it, Q 0.69 % RMS.
     {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.1, 0.4},
     // Shake (0.7 px both axes): the base is registered every frame, so h and Q follow the
-    // piston relative to the rig: 0.017 px RMS, Q 0.36 % RMS.
-    {"shake", [](RenderSettings& s) { s.shake_px = 0.7; }, ".mkv", 0.035, 0.07},
+    // piston relative to the rig: 0.040 px RMS, max 0.068 (0.017 before the axis came from the
+    // piston's faces, which shake with the rig), Q 0.27 % RMS.
+    {"shake", [](RenderSettings& s) { s.shake_px = 0.7; }, ".mkv", 0.05, 0.1},
     // Motion blur, exposure 0.8 of the frame period (2-3 px of travel per exposure): the
     // exposure is fitted (0.75) and the reference deblurred: 0.028 px RMS, max 0.051, Q 0.13 %.
     {"motion_blur", [](RenderSettings& s) { s.exposure = 0.8; }, ".mkv", 0.05, 0.1},

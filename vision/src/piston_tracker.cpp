@@ -109,7 +109,9 @@ struct PistonTracker::State {
 
   // The column below the piston does not move with it, nor does the empty tube above it; an
   // overweight on it does.
-  bool free_levels = true;  // until the frames show they do not need them (ChooseLevelModel)
+  // The first pass registers with one gain and offset (robust: an occluder's edges cannot pull
+  // a free level); the refinement frees the levels where the frames show they need it.
+  bool free_levels = false;
   void SetFaces() {
     piston_params.bottom_face = free_levels ? bottom : kNaN;
     piston_params.top_face = free_levels && e.piston.overweight_g <= 0 ? top : kNaN;
@@ -522,23 +524,22 @@ void PistonTracker::State::CheckFaces() {
 // changes over seconds, not frames), so the model whose shifts jitter less from frame to frame
 // (median |second difference|) is the one that follows the piston rather than its surroundings.
 void PistonTracker::State::ChooseLevelModel() {
-  Registrations fixed = piston_regs;
   RegistrationParams p = piston_params;
-  p.top_face = p.bottom_face = kNaN;
-  refinement::Reregister(piston_ref, piston_win, piston_profiles, fixed, piston_blur, p);
+  p.bottom_face = bottom;
+  p.top_face = e.piston.overweight_g <= 0 ? top : kNaN;
+  Registrations free = piston_regs;
+  refinement::Reregister(piston_ref, piston_win, piston_profiles, free, piston_blur, p);
   auto jitter = [](const Registrations& r) {
     std::vector<double> d;
     for (std::size_t i = 1; i + 1 < r.size(); ++i)
       if (r[i - 1] && r[i] && r[i + 1])
         d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
-    if (d.empty()) return 0.0;
-    std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
-    return d[d.size() / 2];
+    return d.empty() ? 0.0 : Median(d);
   };
-  if (jitter(piston_regs) < jitter(fixed)) return;
-  free_levels = false;
+  if (!(jitter(free) < jitter(piston_regs))) return;
+  free_levels = true;
   SetFaces();
-  piston_regs = std::move(fixed);
+  piston_regs = std::move(free);
 }
 
 void PistonTracker::Refine() {
