@@ -114,6 +114,7 @@ CommandRunner SetupRender(CLI::App& cmd) {
                "a lab video's look: transparent glass tube, background through it, glare");
   cmd.add_flag("--ruler", a->s.ruler, "--glass: a ruler beside the tube");
   cmd.add_flag("--rod", a->s.rod, "--glass: a lab stand's rod and arm behind the tube");
+  cmd.add_option("--rod-arm-mm", a->s.rod_arm_mm, "--rod: height of its arm above the base");
   cmd.add_option("--vignetting", a->s.vignetting, "relative loss of light in the corners (0..1)");
   cmd.add_option("--lead-in-s", a->s.lead_in_s, "seconds at rest before the trajectory");
   cmd.add_option("--tail-s", a->s.tail_s, "seconds at rest after it");

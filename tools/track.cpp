@@ -104,6 +104,7 @@ CommandRunner SetupTrack(CLI::App& cmd) {
           "{:.3f} s, refinement {:.3f} s",
           v, tr.wall_seconds, tr.setup_seconds, tr.decode_seconds, tr.frame_work_seconds,
           tr.refine_seconds);
+      spdlog::info("{}: registration model: {}; exposure {:.2f}", v, tr.model, tr.exposure);
       spdlog::info("{}: {}", v, vision::FlagSummary(run));
       if (std::string why = vision::TrustProblem(run); !why.empty())
         untrusted.push_back(fmt::format("{}: no trustworthy track: {}", v, why));

@@ -67,14 +67,11 @@ void WriteImage(const cv::Mat& img, const std::filesystem::path& out) {
 
 TrackResult InspectFirstFrame(const std::filesystem::path& video, const Experiment& e,
                               const TrackOptions& options, const std::filesystem::path& image) {
-  auto source = VideoSource::Open(video, e.camera.fps);
+  std::unique_ptr<VideoSource> source;
+  TrackResult r = StartTracker(video, e, options, source)->Result();
+  source = VideoSource::Open(video, e.camera.fps);  // frame 0 again, to draw on
   Frame first;
-  if (!source->Read(first))
-    throw InputError(source->damage().empty() ? fmt::format("{}: no frames", video.string())
-                                              : source->damage());
-  const auto tracker = PistonTracker::Create(e, options);
-  tracker->Init(first, source->max_value(), video.string());
-  TrackResult r = tracker->Result();
+  source->Read(first);
   const CameraGeometry cam = CameraGeometry::FromExperiment(e, first.gray.size());
   const SceneGeometry& sc = r.scene;
   cv::Mat img = ToBgr(first.gray);

@@ -116,7 +116,8 @@ struct PistonTracker::State {
     piston_params.bottom_face = free_levels ? bottom : kNaN;
     piston_params.top_face = free_levels && e.piston.overweight_g <= 0 ? top : kNaN;
   }
-  void ChooseLevelModel();
+  bool model_levels = false, model_tilt = false;  // the model chosen (ChooseModel)
+  void ChooseModel();
   scene::PistonGuess FindScene(const cv::Mat& ideal, const std::vector<scene::Segment>& segs);
   void FindFaces(const scene::PistonGuess& guess);
   void FindBase(const cv::Mat& ideal, const std::vector<scene::Segment>& segs,
@@ -518,17 +519,15 @@ void PistonTracker::State::CheckFaces() {
   }
 }
 
-// Free levels beyond the faces cost precision where they are not needed (a column that moves with
-// the piston near it, a uniform empty tube), and remove a bias where they are (the background
-// seen through the tube, grains rearranging under the piston). The piston's motion is smooth (Q
-// changes over seconds, not frames), so the model whose shifts jitter less from frame to frame
-// (median |second difference|) is the one that follows the piston rather than its surroundings.
-void PistonTracker::State::ChooseLevelModel() {
-  RegistrationParams p = piston_params;
-  p.bottom_face = bottom;
-  p.top_face = e.piston.overweight_g <= 0 ? top : kNaN;
-  Registrations free = piston_regs;
-  refinement::Reregister(piston_ref, piston_win, piston_profiles, free, piston_blur, p);
+// The registration model: free levels beyond the faces and a gain tilt across the window cost
+// precision where they are not needed (a column that moves with the piston near it, a uniform
+// empty tube, even light), and remove a bias where they are (the background seen through the
+// tube, grains rearranging under the piston; vignetting, a lamp to one side). The piston's motion
+// is smooth (Q changes over seconds, not frames), so of the first pass's model (one gain and
+// offset), that with a tilt and that with free levels and a tilt, the one whose shifts jitter
+// least from frame to frame (median |second difference|) follows the piston, not its
+// surroundings.
+void PistonTracker::State::ChooseModel() {
   auto jitter = [](const Registrations& r) {
     std::vector<double> d;
     for (std::size_t i = 1; i + 1 < r.size(); ++i)
@@ -536,10 +535,42 @@ void PistonTracker::State::ChooseLevelModel() {
         d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
     return d.empty() ? 0.0 : Median(d);
   };
-  if (!(jitter(free) < jitter(piston_regs))) return;
-  free_levels = true;
+  // Each model after one refinement pass of its own (a super-resolved reference from its shifts,
+  // every frame registered again): the first pass's reference is one noisy frame, whose noise
+  // would decide instead of the model.
+  auto trial = [&](bool levels, bool tilt, Registrations& regs) {
+    free_levels = levels;
+    SetFaces();
+    piston_params.gain_tilt = tilt;
+    refinement::Reregister(piston_ref, piston_win, piston_profiles, regs, piston_blur,
+                           piston_params);
+    const auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win,
+                                                    0.25, nullptr, nullptr, &piston_blur);
+    if (!stacked) return jitter(regs);
+    Registrations again = regs;
+    refinement::Reregister(*stacked, piston_win, piston_profiles, again, piston_blur,
+                           piston_params);
+    return jitter(again);
+  };
+  struct Candidate {
+    bool levels, tilt;
+  };
+  double best = std::numeric_limits<double>::infinity();
+  Registrations chosen;
+  for (const Candidate c : {Candidate{false, false}, {false, true}, {true, true}}) {
+    Registrations regs = piston_regs;
+    if (const double j = trial(c.levels, c.tilt, regs); j < best) {
+      best = j;
+      chosen = std::move(regs);
+      model_levels = c.levels, model_tilt = c.tilt;
+    }
+  }
+  piston_regs = std::move(chosen);
+  free_levels = model_levels;
   SetFaces();
-  piston_regs = std::move(free);
+  piston_params.gain_tilt = model_tilt;
+  result.model = model_levels ? "free levels beyond the faces, gain tilt"
+                              : (model_tilt ? "gain tilt" : "one gain and offset");
 }
 
 void PistonTracker::Refine() {
@@ -548,7 +579,7 @@ void PistonTracker::Refine() {
   s.piston_blur.assign(s.piston_profiles.size(), 0.0);
   refinement::RepairOutliers(s.piston_ref, s.piston_win, s.piston_profiles, s.piston_regs,
                              s.piston_blur, s.piston_params);
-  s.ChooseLevelModel();
+  s.ChooseModel();
   s.result.exposure = s.FitExposure();
   std::vector<double> ref_samples;
   double ref_origin = 0, spacing = 0.25;

@@ -395,8 +395,12 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
                                              : 0.0;
   };
   auto slope_of = [](const auto& f, double x) { return (f(x + 1e-3) - f(x - 1e-3)) / 2e-3; };
-  const int np = free_levels ? 5 : 3;
-  double ct = 0, cb = 0;
+  // Gain tilt: the light falls off across the window (vignetting, a lamp to one side), a gain
+  // a + t u with u the row's place in the window (-1/2 .. 1/2).
+  const double centre = 0.5 * (ref_first + ref_last);
+  auto place = [&](double x) { return (x - centre) / span; };
+  constexpr int kParams = 6;  // d, a, b, ct, cb, t
+  double ct = 0, cb = 0, tilt = 0;
   Registration r;
   r.shift = best_d;
   r.gain = best_gain;
@@ -411,7 +415,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
     for (int k = k0; k <= k1; ++k) {
       const double x = current_origin + k - r.shift;
-      double m = r.gain * ref_value(x) + r.offset;
+      double m = (r.gain + tilt * place(x)) * ref_value(x) + r.offset;
       if (free_levels) m += ct * beyond_top(x) + cb * beyond_bottom(x);
       res[static_cast<std::size_t>(k - k0)] = cur(k) - m;
     }
@@ -424,8 +428,8 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     // The floor keeps a near-perfect fit (clean video) from calling its own edges outliers.
     scale = std::max(1.4826 * absr[absr.size() / 2], params.noise_floor);
     const double c = params.tukey_c * (it < 3 ? 4.0 : 1.0);  // wide at first: far from the fit
-    cv::Matx<double, 5, 5> A = cv::Matx<double, 5, 5>::zeros();
-    cv::Vec<double, 5> g = cv::Vec<double, 5>::all(0.0);
+    cv::Matx<double, kParams, kParams> A = cv::Matx<double, kParams, kParams>::zeros();
+    cv::Vec<double, kParams> g = cv::Vec<double, kParams>::all(0.0);
     double wsum = 0, wres2 = 0, truncated2 = 0;
     int inliers = 0, used = 0;
     for (int k = k0; k <= k1; ++k) {
@@ -438,33 +442,42 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
       const double x = current_origin + k - r.shift;
-      double J[5] = {r.gain * ref_slope(x), ref_value(x), 1.0, 0.0, 0.0};
+      double J[kParams] = {(r.gain + tilt * place(x)) * ref_slope(x), ref_value(x), 1.0, 0, 0, 0};
       if (free_levels) {
         J[0] += ct * slope_of(beyond_top, x) + cb * slope_of(beyond_bottom, x);
         J[3] = beyond_top(x), J[4] = beyond_bottom(x);
       }
-      for (int i = 0; i < np; ++i) {
+      if (params.gain_tilt) {
+        J[0] += tilt * ref_value(x) / span;
+        J[5] = place(x) * ref_value(x);
+      }
+      for (int i = 0; i < kParams; ++i) {
         g[i] += w * J[i] * e;
-        for (int j = 0; j < np; ++j) A(i, j) += w * J[i] * J[j];
+        for (int j = 0; j < kParams; ++j) A(i, j) += w * J[i] * J[j];
       }
       wsum += w, wres2 += w * e * e;
     }
     if (inliers < 6) return std::nullopt;
-    // Without free levels their rows and columns are zero: the identity keeps M invertible.
-    for (int i = 0; i < 5; ++i)
-      if (A(i, i) == 0) A(i, i) = 1;
-    cv::Vec<double, 5> step;
+    // Parameters not fitted have zero rows and columns: a unit diagonal keeps A invertible.
+    int fitted = 0;
+    for (int i = 0; i < kParams; ++i)
+      if (A(i, i) == 0)
+        A(i, i) = 1;
+      else
+        ++fitted;
+    cv::Vec<double, kParams> step;
     if (!cv::solve(A, g, step, cv::DECOMP_CHOLESKY)) return std::nullopt;
-    // residual e = P - (a R(y - d) + b + ct Ut + cb Ub): de/dd = a R' + ct Ut' + cb Ub',
-    // de/da = -R, de/db = -1, de/dc = -U
+    // residual e = P - ((a + t u) R(y - d) + b + ct Ut + cb Ub): de/dd = (a + t u) R' + t R / span
+    // + ct Ut' + cb Ub', de/da = -R, de/db = -1, de/dc = -U, de/dt = -u R
     r.shift -= step[0];
     r.gain += step[1];
     r.offset += step[2];
     ct += step[3];
     cb += step[4];
+    tilt += step[5];
     r.iterations = it + 1;
-    const double sigma2 = wres2 / std::max(1.0, wsum - np);
-    const cv::Matx<double, 5, 5> cov = A.inv(cv::DECOMP_CHOLESKY) * sigma2;
+    const double sigma2 = wres2 / std::max(1.0, wsum - fitted);
+    const cv::Matx<double, kParams, kParams> cov = A.inv(cv::DECOMP_CHOLESKY) * sigma2;
     r.shift_sigma = std::sqrt(std::max(0.0, cov(0, 0)));
     r.residual_rms = std::sqrt(wres2 / std::max(1e-12, wsum));
     r.inlier_fraction = static_cast<double>(inliers) / std::max(1, used);

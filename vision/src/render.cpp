@@ -423,7 +423,7 @@ class SceneRenderer {
     if (s_.rod) {
       const double xr = -r_out_mm - 35;
       if (std::abs(x_mm - xr) < 6) v = 0.25 + 0.08 * std::cos((x_mm - xr) / 6 * 1.5);
-      const double arm_z = 0.75 * e_.silo.height_mm;  // high on the tube
+      const double arm_z = s_.rod_arm_mm.value_or(0.75 * e_.silo.height_mm);
       if (x_mm > xr && x_mm < 0.4 * r_out_mm && std::abs(z_mm - arm_z) < 4) v = 0.30;
     }
     return v;

@@ -101,16 +101,24 @@ double ForEachFrame(VideoSource& source, int limit, bool pipelined,
   return decode_seconds;
 }
 
-TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
-                       const TrackOptions& opt) {
-  const auto wall_start = Clock::now();
-  auto source = VideoSource::Open(video, e.camera.fps);
+std::unique_ptr<PistonTracker> StartTracker(const std::filesystem::path& video, const Experiment& e,
+                                            const TrackOptions& opt,
+                                            std::unique_ptr<VideoSource>& source) {
+  source = VideoSource::Open(video, e.camera.fps);
   Frame first;
   if (!source->Read(first))
     throw InputError(source->damage().empty() ? fmt::format("{}: no frames", video.string())
                                               : source->damage());
-  const auto tracker = PistonTracker::Create(e, opt);
+  auto tracker = PistonTracker::Create(e, opt);
   tracker->Init(first, source->max_value(), video.string());
+  return tracker;
+}
+
+TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
+                       const TrackOptions& opt) {
+  const auto wall_start = Clock::now();
+  std::unique_ptr<VideoSource> source;
+  const auto tracker = StartTracker(video, e, opt, source);
   Progress progress("track " + video.filename().string(),
                     static_cast<std::size_t>(std::max(0, source->announced_frames())));
   std::size_t n = 1;
@@ -219,6 +227,7 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
   run.info["video"] = tr.video.string();
   run.info["timestamps_from"] = tr.timestamps_from;
   run.info["calibration"] = cal.Summary();
+  run.info["registration_model"] = tr.model;
   run.info["flags"] = FlagLegend();
   if (!tr.warnings.empty()) {
     std::string w;

@@ -100,6 +100,7 @@ struct TrackResult {
   std::string damage;                 // empty if the source decoded to its end
   std::string timestamps_from;
   double exposure = 0;  // fitted, fraction of the frame period (motion blur)
+  std::string model;    // the registration model the refinement chose
   // Median registration residual over the bottom face's contrast: how well the rigid piston
   // profile explains the frames (a few % on clean video)
   double edge_fit_residual = 0;

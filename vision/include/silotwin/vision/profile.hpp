@@ -128,6 +128,9 @@ struct RegistrationParams {
   double top_face = std::numeric_limits<double>::quiet_NaN();
   double bottom_face = std::numeric_limits<double>::quiet_NaN();
   double face_sigma = 0.7;  // rows
+  // A gain that changes linearly across the window (vignetting, light from one side): the
+  // piston's brightness then depends on where it is, which one gain cannot follow.
+  bool gain_tilt = false;
 };
 
 // Registers `current` (samples at rows current_origin + k) to the reference over the reference

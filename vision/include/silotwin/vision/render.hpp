@@ -76,6 +76,7 @@ struct RenderSettings {
   bool glass = false;
   bool ruler = false;
   bool rod = false;
+  std::optional<double> rod_arm_mm;  // height of the rod's arm above the base (0.75 of the tube)
   double vignetting = 0;
   unsigned seed = 1;
 };

@@ -14,6 +14,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 
 #include "silotwin/core/experiment.hpp"
@@ -27,6 +28,12 @@ namespace silotwin::vision {
 // InputError for unreadable sources or a piston that cannot be found in frame 0.
 TrackResult TrackVideo(const std::filesystem::path& video, const Experiment& e,
                        const TrackOptions& options = {});
+
+// Opens `video` into `source` and initialises a tracker on its first frame (InputError as
+// TrackVideo's); the source is left at the second frame.
+std::unique_ptr<PistonTracker> StartTracker(const std::filesystem::path& video, const Experiment& e,
+                                            const TrackOptions& options,
+                                            std::unique_ptr<VideoSource>& source);
 
 // Every frame of `source` (at most `limit`, 0: all) to `consume`, decoding in a second thread
 // when `pipelined`; returns the seconds spent decoding.
