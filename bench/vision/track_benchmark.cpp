@@ -13,6 +13,8 @@
 // the study's rows to <scratch>/vision_study.csv for bench/vision/plot_study.py.
 //
 //   build-X/bench/vision_track_benchmark [scratch folder] [--quick] [--only 1280x1024]
+//   build-X/bench/vision_track_benchmark --video VIDEO --experiment TOML  (decode-only against
+//       tracking on one video, 5 interleaved runs, medians)
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -173,9 +175,50 @@ FlowErrors FlowError(const TrackResult& tr, const Experiment& e, const Run& trut
   return out;
 }
 
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? NAN : v[v.size() / 2];
+}
+
+// `--video VIDEO --experiment TOML`: decoding alone and `silotwin track` on one video, side by
+// side, interleaved `reps` times (the machine is shared: medians of wall and CPU seconds).
+int BenchOneVideo(const std::filesystem::path& video, const std::filesystem::path& toml, int reps) {
+  const Experiment e = LoadExperiment(toml);
+  std::vector<double> decode_wall, decode_cpu, track_wall, track_cpu, refine;
+  for (int rep = 0; rep < reps; ++rep) {
+    auto t0 = Clock::now();
+    double c0 = CpuSeconds();
+    auto src = VideoSource::Open(video, e.camera.fps);
+    Frame f;
+    int frames = 0;
+    while (src->Read(f)) ++frames;
+    decode_wall.push_back(Since(t0) / frames);
+    decode_cpu.push_back((CpuSeconds() - c0) / frames);
+    t0 = Clock::now();
+    c0 = CpuSeconds();
+    const TrackResult tr = TrackVideo(video, e);
+    track_wall.push_back(Since(t0) / frames);
+    track_cpu.push_back((CpuSeconds() - c0) / frames);
+    refine.push_back(tr.refine_seconds / frames);
+  }
+  const double dw = Median(decode_wall), tw = Median(track_wall);
+  fmt::print("| {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.0f} % |\n",
+             video.parent_path().filename().string(), 1e3 * dw, 1e3 * Median(decode_cpu), 1e3 * tw,
+             1e3 * Median(track_cpu), 1e3 * Median(refine), 100 * dw / tw);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  for (int i = 1; i + 3 < argc; ++i)
+    if (std::string(argv[i]) == "--video" && std::string(argv[i + 2]) == "--experiment") {
+      fmt::print(
+          "| video | decode ms/frame | decode CPU ms | track ms/frame | track CPU ms | refinement "
+          "ms/frame | throughput (track / decode-only fps) |\n| --- | --- | --- | --- | --- | --- "
+          "| --- |\n");
+      return BenchOneVideo(argv[i + 1], argv[i + 3], 5);
+    }
   const std::filesystem::path dir = argc > 1 && argv[1][0] != '-'
                                         ? std::filesystem::path(argv[1])
                                         : std::filesystem::temp_directory_path() / "silotwin_bench";

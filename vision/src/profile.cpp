@@ -394,7 +394,17 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     return std::isfinite(params.bottom_face) ? PixelBlurredStep(x - params.bottom_face, face_sigma)
                                              : 0.0;
   };
-  auto slope_of = [](const auto& f, double x) { return (f(x + 1e-3) - f(x - 1e-3)) / 2e-3; };
+  // d/dt of PixelBlurredStep(t, sigma): the blurred step's value at the pixel's two ends
+  auto step_slope = [&](double t) {
+    const double k = 1 / (face_sigma * std::sqrt(2.0));
+    return 0.5 * (std::erfc(-(t + 0.5) * k) - std::erfc(-(t - 0.5) * k));
+  };
+  auto beyond_top_slope = [&](double x) {
+    return free_top ? -step_slope(params.top_face - x) : 0.0;
+  };
+  auto beyond_bottom_slope = [&](double x) {
+    return std::isfinite(params.bottom_face) ? step_slope(x - params.bottom_face) : 0.0;
+  };
   // Gain tilt: the light falls off across the window (vignetting, a lamp to one side), a gain
   // a + t u with u the row's place in the window (-1/2 .. 1/2).
   const double centre = 0.5 * (ref_first + ref_last);
@@ -444,7 +454,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       const double x = current_origin + k - r.shift;
       double J[kParams] = {(r.gain + tilt * place(x)) * ref_slope(x), ref_value(x), 1.0, 0, 0, 0};
       if (free_levels) {
-        J[0] += ct * slope_of(beyond_top, x) + cb * slope_of(beyond_bottom, x);
+        J[0] += ct * beyond_top_slope(x) + cb * beyond_bottom_slope(x);
         J[3] = beyond_top(x), J[4] = beyond_bottom(x);
       }
       if (params.gain_tilt) {
