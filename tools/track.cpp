@@ -1,6 +1,6 @@
 // silotwin track VIDEO... --experiment experiment.toml -o RUN.h5 [--csv RUN.csv]: the piston in
 // each video -> h(t), Q(t) (one measurement run per video), plus their average as Q against h when
-// several videos are given.
+// several videos are given; --inspect draws frame 0's scene instead, --overlay the track.
 #include <cstdio>
 #include <memory>
 
@@ -60,11 +60,21 @@ CommandRunner SetupTrack(CLI::App& cmd) {
       "Examples:\n"
       "  silotwin track run1.mp4 --experiment experiment.toml -o run1.h5 --csv run1.csv\n"
       "  silotwin track rep*.mkv --experiment experiment.toml -o condition.h5\n"
-      "Without [camera] mm_per_px/base_y_px the scale is inferred from the tube's inner diameter "
-      "and the piston height, h = 0 from the base plate; the log states the calibration and its "
-      "uncertainty. A truncated video is tracked up to the damage (a warning names the frame). "
-      "Columns: frame, t_s, piston_y_px, piston_y_err_px, base_shift_px, h_mm, Q_per_s, "
-      "Q_err_per_s, Q_half_window, quality, flags (legend in the run's info). Several videos add a "
+      "  silotwin track --inspect run1.mp4 -e experiment.toml -o frame0.png\n"
+      "  silotwin track run1.mp4 -e experiment.toml -o run1.h5 --roi 400,0,200,1024 --overlay "
+      "run1_overlay.mp4\n"
+      "The piston is found by its two straight horizontal faces (their distance to their width "
+      "is [piston] height_mm to diameter_mm), the base by the plate's edge below the column. "
+      "[camera] mm_per_px and base_y_px are used as given; where the image disagrees a warning "
+      "gives both numbers. Without them the scale comes from the piston's faces and h = 0 from "
+      "the base plate's edge; the log states the calibration and its uncertainty. Each frame has "
+      "a confidence and flags (not tracked, low confidence, moving up, a jump, a face hidden: h "
+      "then carried by the other face); the log gives the share of flagged frames and the "
+      "edge-fit residual. Exit 1 (outputs written) when a video has no trustworthy track: over "
+      "10 % of its frames not tracked or of low confidence, or over 2 % moving implausibly. A "
+      "truncated video is tracked up to the damage (a warning names the frame). Columns: frame, "
+      "t_s, piston_y_px, piston_y_err_px, base_shift_px, h_mm, Q_per_s, Q_err_per_s, "
+      "Q_half_window, quality, confidence, flags (legend in the run's info). Several videos add a "
       "run 'average' (h_mm, Q_per_s, Q_std_per_s, Q_sem_per_s, n_repeats).");
   return [a]() {
     const Experiment e = LoadExperiment(a->experiment);

@@ -89,13 +89,12 @@ TEST_P(IndependentCases, TrackWithinTheBarsAndTrusted) {
 }
 
 // Issue 16's bars: 0.03 px clean, 0.06 px noisy H.264, h 0.05 mm with the camera keys and 0.15 mm
-// auto-scaled. Measured (bench/README.md): clean 0.0345 px (0.035 asserted: the bar is not quite
-// met), noisy 0.070 px (0.075 asserted: not met; a -0.05 px bias), autoscale 0.023 px and h
-// 0.177 mm (0.19 asserted: not met; the scale from the piston's faces is 0.15 % low under the
-// striped brass block).
+// auto-scaled. Measured (bench/README.md): clean 0.022 px, noisy 0.058 px, autoscale 0.023 px but
+// h 0.177 mm RMS: that bar is not met (the scale from the piston's faces is 0.15 % low under the
+// striped brass block), so 0.19 mm is asserted there, not 0.15.
 const SharedCase kShared[] = {
-    {"glass_clean_960", 0.035, 0.05},
-    {"glass_noisy_1280", 0.075, 0.05},
+    {"glass_clean_960", 0.03, 0.05},
+    {"glass_noisy_1280", 0.06, 0.05},
     {"glass_autoscale_800", 0.03, 0.19},
 };
 

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Held-out variations of the real apparatus's look (`silotwin render --glass`), tracked by
+# `silotwin track` and scored against the exact truth: one Markdown row each (bench/README.md).
+#   bench/vision/glass_variations.sh [build/bin/silotwin] [scratch folder]
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+bin=${1:-build/bin/silotwin}
+dir=${2:-/tmp/silotwin_glass_variations}
+mkdir -p "$dir"
+experiment() {  # $1 file, $2 extra [camera] keys
+  cat > "$1" <<TOML
+name = "glass"
+[silo]
+diameter_mm = 40.0
+orifice_mm = 15.0
+height_mm = 300.0
+fill_height_mm = 150.0
+[grains]
+diameter_mm = 1.0
+density_kg_m3 = 2500.0
+bulk_density_kg_m3 = 1470.0
+[piston]
+height_mm = 37.0
+diameter_mm = 39.5
+mass_g = 130.0
+[camera]
+fps = 25.0
+$2
+TOML
+}
+keys640=$'mm_per_px = 0.45\nbase_y_px = 490.0'
+keys1280=$'mm_per_px = 0.225\nbase_y_px = 980.0'
+experiment "$dir/e640.toml" "$keys640"
+experiment "$dir/e1280.toml" "$keys1280"
+experiment "$dir/eroll.toml" "$keys640"$'\nroll_deg = 1.5\nk1 = -0.03'
+experiment "$dir/eblind.toml" ""
+# name | experiment to render with | experiment to track with | output | render options
+cases=(
+  "glass_clean_640|e640|e640|mkv|--glass --ruler"
+  "glass_h264_640|e640|e640|mp4|--glass --ruler --rod --noise 4 --codec h264"
+  "glass_h264_1280|e1280|e1280|mp4|--glass --rod --noise 6 --codec h264 --size 1280x1024"
+  "glass_png16_640|e640|e640|png16|--glass --ruler --noise 2 --codec png16"
+  "glass_flicker_vignetting|e640|e640|mp4|--glass --ruler --noise 3 --codec h264 --flicker 0.05 --vignetting 0.3"
+  "glass_motion_blur|e640|e640|mp4|--glass --ruler --noise 3 --codec h264 --exposure 0.8"
+  "glass_defocus|e640|e640|mp4|--glass --ruler --noise 3 --codec h264 --blur 1.5"
+  "glass_roll_distortion|eroll|eroll|mp4|--glass --ruler --noise 3 --codec h264"
+  "glass_clamp|e640|e640|mp4|--glass --ruler --noise 3 --codec h264 --clamp"
+  "glass_autoscale|e640|eblind|mp4|--glass --ruler --noise 3 --codec h264"
+  "glass_rod_arm_in_view|e640|e640|mp4|--glass --rod --rod-arm-mm 120 --noise 3 --codec h264"
+)
+echo "| video | rms_px | max_px | bias_px | rms_h_mm | q_rel_rms | coverage | exit |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
+for c in "${cases[@]}"; do
+  IFS='|' read -r name render_e track_e ext opts <<< "$c"
+  out="$dir/$name.$ext"
+  [ "$ext" = png16 ] && out="$dir/$name"
+  # shellcheck disable=SC2086
+  "$bin" -q render -e "$dir/$render_e.toml" --forced-rise 0.5 $opts -o "$out" \
+    --truth "$dir/${name}_truth.csv" || continue
+  "$bin" -q track "$out" -e "$dir/$track_e.toml" -o "$dir/$name.h5" --csv "$dir/$name.csv" \
+    2> "$dir/$name.log"
+  status=$?
+  python3 bench/vision/score_run.py "$dir/${name}_truth.csv" "$dir/$name.csv" "$status"
+done
