@@ -7,26 +7,10 @@ cd "$(dirname "$0")/../.."
 bin=${1:-build/bin/silotwin}
 dir=${2:-/tmp/silotwin_glass_variations}
 mkdir -p "$dir"
-experiment() {  # $1 file, $2 extra [camera] keys
-  cat > "$1" <<TOML
-name = "glass"
-[silo]
-diameter_mm = 40.0
-orifice_mm = 15.0
-height_mm = 300.0
-fill_height_mm = 150.0
-[grains]
-diameter_mm = 1.0
-density_kg_m3 = 2500.0
-bulk_density_kg_m3 = 1470.0
-[piston]
-height_mm = 37.0
-diameter_mm = 39.5
-mass_g = 130.0
-[camera]
-fps = 25.0
-$2
-TOML
+experiment() {  # $1 file, $2 [camera] keys besides fps: the reference apparatus, 150 mm fill
+  sed -e 's/^fill_height_mm = .*/fill_height_mm = 150.0/' -e '/^mm_per_px\|^base_y_px/d' \
+    data_samples/reference/experiment.toml > "$1"
+  printf '%s\n' "$2" >> "$1"
 }
 keys640=$'mm_per_px = 0.45\nbase_y_px = 490.0'
 keys1280=$'mm_per_px = 0.225\nbase_y_px = 980.0'
