@@ -535,31 +535,40 @@ void PistonTracker::State::ChooseModel() {
         d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
     return d.empty() ? 0.0 : Median(d);
   };
-  // Each model against a super-resolved reference (stacked once, from the first pass): the first
-  // pass's reference is one noisy frame, whose noise would decide instead of the model.
-  const auto stacked = refinement::StackReference(piston_profiles, piston_regs, piston_ref,
-                                                  piston_win, 0.25, nullptr, nullptr, &piston_blur);
-  const CubicSpline& ref = stacked ? *stacked : piston_ref;
+  // Each model after one refinement pass of its own (a super-resolved reference from its shifts,
+  // every frame registered again): the first pass's reference is one noisy frame, whose noise
+  // would decide instead of the model.
+  auto trial = [&](bool levels, bool tilt, Registrations& regs) {
+    free_levels = levels;
+    SetFaces();
+    piston_params.gain_tilt = tilt;
+    refinement::Reregister(piston_ref, piston_win, piston_profiles, regs, piston_blur,
+                           piston_params);
+    const auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win,
+                                                    0.25, nullptr, nullptr, &piston_blur);
+    if (!stacked) return jitter(regs);
+    Registrations again = regs;
+    refinement::Reregister(*stacked, piston_win, piston_profiles, again, piston_blur,
+                           piston_params);
+    return jitter(again);
+  };
   struct Candidate {
     bool levels, tilt;
   };
   double best = std::numeric_limits<double>::infinity();
+  Registrations chosen;
   for (const Candidate c : {Candidate{false, false}, {false, true}, {true, true}}) {
-    free_levels = c.levels;
-    SetFaces();
-    piston_params.gain_tilt = c.tilt;
     Registrations regs = piston_regs;
-    refinement::Reregister(ref, piston_win, piston_profiles, regs, piston_blur, piston_params);
-    if (const double j = jitter(regs); j < best)
-      best = j, model_levels = c.levels, model_tilt = c.tilt;
+    if (const double j = trial(c.levels, c.tilt, regs); j < best) {
+      best = j;
+      chosen = std::move(regs);
+      model_levels = c.levels, model_tilt = c.tilt;
+    }
   }
-  // the refinement starts from the chosen model's registrations against the first pass's
-  // reference (from the stacked one it converges less well: measured 0.031 against 0.022 px)
+  piston_regs = std::move(chosen);
   free_levels = model_levels;
   SetFaces();
   piston_params.gain_tilt = model_tilt;
-  refinement::Reregister(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur,
-                         piston_params);
   result.model = model_levels ? "free levels beyond the faces, gain tilt"
                               : (model_tilt ? "gain tilt" : "one gain and offset");
 }

@@ -297,119 +297,179 @@ double BoxBlur::Derivative(const CubicSpline& s, double x) const {
   return v / points_;
 }
 
+namespace {
+
+// What one registration reads: the reference (averaged over the frame's motion blur, a box of
+// blur_rows centred on the mid-exposure position) over rows [first, last], and the current
+// profile (sample k at row origin + k).
+struct RegistrationProblem {
+  const CubicSpline& reference;
+  double first, last;
+  const std::vector<double>& current;
+  double origin;
+  BoxBlur blur;
+  int n() const { return static_cast<int>(current.size()); }
+  double span() const { return last - first; }
+  double cur(int k) const { return current[static_cast<std::size_t>(k)]; }
+  double ref_value(double x) const { return blur.Value(reference, x); }
+  double ref_slope(double x) const { return blur.Derivative(reference, x); }
+  // Rows of `current` that see reference rows [first, last] at shift d.
+  void rows_for(double d, int& k0, int& k1) const {
+    k0 = std::max(0, static_cast<int>(std::ceil(first + d - origin)));
+    k1 = std::min(n() - 1, static_cast<int>(std::floor(last + d - origin)));
+  }
+};
+
+// The terms of the registration model besides a R(y - d) + b (RegistrationParams): the share of
+// the row at reference row x beyond each face (whose level is free), with its slope, and the
+// row's place in the window (-1/2 .. 1/2) for the gain tilt.
+class WindowTerms {
+ public:
+  WindowTerms(const RegistrationParams& p, double first, double last)
+      : top_(p.top_face),
+        bottom_(p.bottom_face),
+        sigma_(std::hypot(p.face_sigma, p.blur_rows / std::sqrt(12.0))),
+        centre_(0.5 * (first + last)),
+        span_(last - first) {}
+  bool free_levels() const { return std::isfinite(top_) || std::isfinite(bottom_); }
+  double beyond_top(double x) const {
+    return std::isfinite(top_) ? PixelBlurredStep(top_ - x, sigma_) : 0.0;
+  }
+  double beyond_bottom(double x) const {
+    return std::isfinite(bottom_) ? PixelBlurredStep(x - bottom_, sigma_) : 0.0;
+  }
+  double beyond_top_slope(double x) const {
+    return std::isfinite(top_) ? -StepSlope(top_ - x) : 0.0;
+  }
+  double beyond_bottom_slope(double x) const {
+    return std::isfinite(bottom_) ? StepSlope(x - bottom_) : 0.0;
+  }
+  double place(double x) const { return (x - centre_) / span_; }
+
+ private:
+  // d/dt of PixelBlurredStep(t, sigma): the blurred step's value at the pixel's two ends
+  double StepSlope(double t) const {
+    const double k = 1 / (sigma_ * std::sqrt(2.0));
+    return 0.5 * (std::erfc(-(t + 0.5) * k) - std::erfc(-(t - 0.5) * k));
+  }
+  double top_, bottom_, sigma_, centre_, span_;
+};
+
+struct RegistrationStart {
+  double d = 0, gain = 1, offset = 0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();
+};
+
+std::optional<RegistrationStart> SearchStart(const RegistrationProblem& pr, double predicted_shift,
+                                             int search_radius) {
+  const double span = pr.span(), current_origin = pr.origin;
+  auto cur = [&](int k) { return pr.cur(k); };
+  auto ref_value = [&](double x) { return pr.ref_value(x); };
+  auto rows_for = [&](double d, int& k0, int& k1) { pr.rows_for(d, k0, k1); };
+  double best_d = predicted_shift, best_gain = 1, best_offset = 0;
+  // The best normalised cross-correlation near the prediction, in whole rows and then in quarter
+  // rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
+  // robust weights' reach even for a sharp face.
+  double best_score = -2;
+  auto try_shift = [&](double d) {
+    int k0, k1;
+    rows_for(d, k0, k1);
+    if (k1 - k0 < 0.8 * span) return;
+    double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    int m = 0;
+    for (int k = k0; k <= k1; ++k) {
+      const double y = cur(k), x = ref_value(current_origin + k - d);
+      if (!std::isfinite(y)) continue;
+      sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
+    }
+    if (m < 4) return;
+    const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
+    const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
+    if (score > best_score) {
+      best_score = score, best_d = d;
+      best_gain = vx > 0 ? cov / vx : 1.0;
+      best_offset = (sy - best_gain * sx) / m;
+    }
+  };
+  for (int s = -search_radius; s <= search_radius; ++s) try_shift(predicted_shift + s);
+  const double coarse = best_d;
+  for (int q = -3; q <= 3; ++q)
+    if (q != 0) try_shift(coarse + 0.25 * q);
+
+  if (best_score <= -2) return std::nullopt;
+  return RegistrationStart{best_d, best_gain, best_offset, best_score};
+}
+
+std::optional<RegistrationStart> DirectStart(const RegistrationProblem& pr,
+                                             double predicted_shift) {
+  const double current_origin = pr.origin;
+  auto cur = [&](int k) { return pr.cur(k); };
+  auto ref_value = [&](double x) { return pr.ref_value(x); };
+  double best_gain = 1, best_offset = 0;
+  // No search: gain and offset from a straight-line fit at the prediction, refitted on the 70 %
+  // best-fitting rows so that an occluder cannot skew the start.
+  int k0, k1;
+  pr.rows_for(predicted_shift, k0, k1);
+  std::vector<std::pair<double, double>> xy;
+  for (int k = k0; k <= k1; ++k) {
+    const double y = cur(k), x = ref_value(current_origin + k - predicted_shift);
+    if (std::isfinite(y)) xy.emplace_back(x, y);
+  }
+  if (xy.size() < 6) return std::nullopt;
+  for (int round = 0; round < 2; ++round) {
+    double sx = 0, sy = 0, sxx = 0, sxy = 0;
+    for (auto [x, y] : xy) sx += x, sy += y, sxx += x * x, sxy += x * y;
+    const double m = static_cast<double>(xy.size());
+    const double vx = sxx - sx * sx / m;
+    best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
+    best_offset = (sy - best_gain * sx) / m;
+    if (round == 1) break;
+    // the best-fitting 70 % (which, not in what order)
+    const std::size_t keep = std::max<std::size_t>(6, xy.size() * 7 / 10);
+    std::nth_element(xy.begin(), xy.begin() + static_cast<long>(keep - 1), xy.end(),
+                     [&](const auto& a, const auto& b) {
+                       return std::abs(a.second - best_gain * a.first - best_offset) <
+                              std::abs(b.second - best_gain * b.first - best_offset);
+                     });
+    xy.resize(keep);
+  }
+  return RegistrationStart{predicted_shift, best_gain, best_offset};
+}
+
+}  // namespace
+
 std::optional<Registration> Register(const CubicSpline& reference, double ref_first,
                                      double ref_last, const std::vector<double>& current,
                                      double current_origin, double predicted_shift,
                                      const RegistrationParams& params) {
-  const int n = static_cast<int>(current.size());
-  auto cur = [&](int k) { return current[static_cast<std::size_t>(k)]; };
-  // Motion blur: the frame integrates the moving profile over the exposure, a box of blur_rows
-  // centred on the mid-exposure position, so the model is the reference averaged over that box
-  // (midpoint rule, points a quarter row apart at most).
-  const BoxBlur blur(params.blur_rows);
-  auto ref_value = [&](double x) { return blur.Value(reference, x); };
-  auto ref_slope = [&](double x) { return blur.Derivative(reference, x); };
-  // Rows of `current` that see reference rows [ref_first, ref_last] at shift d.
-  auto rows_for = [&](double d, int& k0, int& k1) {
-    k0 = std::max(0, static_cast<int>(std::ceil(ref_first + d - current_origin)));
-    k1 = std::min(n - 1, static_cast<int>(std::floor(ref_last + d - current_origin)));
-  };
-  const double span = ref_last - ref_first;
-
-  double best_d = predicted_shift, best_gain = 1, best_offset = 0;
-  double correlation = std::numeric_limits<double>::quiet_NaN();
-  if (params.search_radius > 0) {
-    // 1) search: best normalised cross-correlation near the prediction, in whole rows and then
-    // in quarter rows around the best: the Gauss-Newton start is then within 1/8 row, inside the
-    // robust weights' reach even for a sharp face.
-    double best_score = -2;
-    auto try_shift = [&](double d) {
-      int k0, k1;
-      rows_for(d, k0, k1);
-      if (k1 - k0 < 0.8 * span) return;
-      double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
-      int m = 0;
-      for (int k = k0; k <= k1; ++k) {
-        const double y = cur(k), x = ref_value(current_origin + k - d);
-        if (!std::isfinite(y)) continue;
-        sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, ++m;
-      }
-      if (m < 4) return;
-      const double cov = sxy - sx * sy / m, vx = sxx - sx * sx / m, vy = syy - sy * sy / m;
-      const double score = vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : -1;
-      if (score > best_score) {
-        best_score = score, best_d = d;
-        best_gain = vx > 0 ? cov / vx : 1.0;
-        best_offset = (sy - best_gain * sx) / m;
-      }
-    };
-    for (int s = -params.search_radius; s <= params.search_radius; ++s)
-      try_shift(predicted_shift + s);
-    const double coarse = best_d;
-    for (int q = -3; q <= 3; ++q)
-      if (q != 0) try_shift(coarse + 0.25 * q);
-
-    if (best_score <= -2) return std::nullopt;
-    correlation = best_score;
-  } else {
-    // No search: gain and offset from a straight-line fit at the prediction, refitted on the 70 %
-    // best-fitting rows so that an occluder cannot skew the start.
-    int k0, k1;
-    rows_for(predicted_shift, k0, k1);
-    std::vector<std::pair<double, double>> xy;
-    for (int k = k0; k <= k1; ++k) {
-      const double y = cur(k), x = ref_value(current_origin + k - predicted_shift);
-      if (std::isfinite(y)) xy.emplace_back(x, y);
-    }
-    if (xy.size() < 6) return std::nullopt;
-    for (int round = 0; round < 2; ++round) {
-      double sx = 0, sy = 0, sxx = 0, sxy = 0;
-      for (auto [x, y] : xy) sx += x, sy += y, sxx += x * x, sxy += x * y;
-      const double m = static_cast<double>(xy.size());
-      const double vx = sxx - sx * sx / m;
-      best_gain = vx > 0 ? (sxy - sx * sy / m) / vx : 1.0;
-      best_offset = (sy - best_gain * sx) / m;
-      if (round == 1) break;
-      // the best-fitting 70 % (which, not in what order)
-      const std::size_t keep = std::max<std::size_t>(6, xy.size() * 7 / 10);
-      std::nth_element(xy.begin(), xy.begin() + static_cast<long>(keep - 1), xy.end(),
-                       [&](const auto& a, const auto& b) {
-                         return std::abs(a.second - best_gain * a.first - best_offset) <
-                                std::abs(b.second - best_gain * b.first - best_offset);
-                       });
-      xy.resize(keep);
-    }
-  }
+  const RegistrationProblem pr{reference, ref_first,      ref_last,
+                               current,   current_origin, BoxBlur(params.blur_rows)};
+  auto cur = [&](int k) { return pr.cur(k); };
+  auto ref_value = [&](double x) { return pr.ref_value(x); };
+  auto ref_slope = [&](double x) { return pr.ref_slope(x); };
+  auto rows_for = [&](double d, int& k0, int& k1) { pr.rows_for(d, k0, k1); };
+  const double span = pr.span();
+  // 1) the start: the best normalised cross-correlation near the prediction, or (no search) gain
+  // and offset fitted at the prediction
+  const auto start = params.search_radius > 0
+                         ? SearchStart(pr, predicted_shift, params.search_radius)
+                         : DirectStart(pr, predicted_shift);
+  if (!start) return std::nullopt;
+  const double best_d = start->d, best_gain = start->gain, best_offset = start->offset;
+  const double correlation = start->correlation;
 
   // 2) Gauss-Newton on (d, a, b) -- and the levels beyond the faces, ct and cb, where they are
   // free -- with Tukey reweighting (IRLS).
-  const bool free_top = std::isfinite(params.top_face);
-  const bool free_levels = free_top || std::isfinite(params.bottom_face);
-  const double face_sigma = std::hypot(params.face_sigma, params.blur_rows / std::sqrt(12.0));
-  // Share of the pixel at reference row x beyond each face, and its derivative in x.
-  auto beyond_top = [&](double x) {
-    return free_top ? PixelBlurredStep(params.top_face - x, face_sigma) : 0.0;
-  };
-  auto beyond_bottom = [&](double x) {
-    return std::isfinite(params.bottom_face) ? PixelBlurredStep(x - params.bottom_face, face_sigma)
-                                             : 0.0;
-  };
-  // d/dt of PixelBlurredStep(t, sigma): the blurred step's value at the pixel's two ends
-  auto step_slope = [&](double t) {
-    const double k = 1 / (face_sigma * std::sqrt(2.0));
-    return 0.5 * (std::erfc(-(t + 0.5) * k) - std::erfc(-(t - 0.5) * k));
-  };
-  auto beyond_top_slope = [&](double x) {
-    return free_top ? -step_slope(params.top_face - x) : 0.0;
-  };
-  auto beyond_bottom_slope = [&](double x) {
-    return std::isfinite(params.bottom_face) ? step_slope(x - params.bottom_face) : 0.0;
-  };
-  // Gain tilt: the light falls off across the window (vignetting, a lamp to one side), a gain
-  // a + t u with u the row's place in the window (-1/2 .. 1/2).
-  const double centre = 0.5 * (ref_first + ref_last);
-  auto place = [&](double x) { return (x - centre) / span; };
-  constexpr int kParams = 6;  // d, a, b, ct, cb, t
+  const WindowTerms terms(params, ref_first, ref_last);
+  const bool free_levels = terms.free_levels();
+  auto beyond_top = [&](double x) { return terms.beyond_top(x); };
+  auto beyond_bottom = [&](double x) { return terms.beyond_bottom(x); };
+  auto beyond_top_slope = [&](double x) { return terms.beyond_top_slope(x); };
+  auto beyond_bottom_slope = [&](double x) { return terms.beyond_bottom_slope(x); };
+  auto place = [&](double x) { return terms.place(x); };
+  // d, a, b, ct, cb and t, the gain tilt: a + t u across the window (vignetting, a lamp to one
+  // side)
+  constexpr int kParams = 6;
   double ct = 0, cb = 0, tilt = 0;
   Registration r;
   r.shift = best_d;
