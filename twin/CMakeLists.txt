@@ -2,6 +2,7 @@
 # observables, snapshots and the simulated run's time series.
 add_library(silotwin_twin
   src/scene.cpp
+  src/deposition.cpp
   src/series.cpp
   src/simulate.cpp
   src/snapshot.cpp

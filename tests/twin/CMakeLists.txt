@@ -1,5 +1,6 @@
 silotwin_add_tests(twin_tests
   SOURCES scene_test.cpp series_test.cpp snapshot_test.cpp simulate_test.cpp forced_test.cpp
+          deposition_test.cpp
   LIBS silotwin_twin
   LABELS twin)
 # Physics validations of a minute or more each (Beverloo, forced discharge, LIGGGHTS comparison);
