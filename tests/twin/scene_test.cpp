@@ -192,6 +192,12 @@ TEST_F(SceneTest, RejectsBadFill) {
   ExpectError(Edit("seed = 7", "packing = \"pack.txt\""), {"[fill] packing", "drop height_mm"});
   EXPECT_NO_THROW(Parse(Edit("height_mm = 30.0", "packing = \"pack.txt\"\npacking_unit = \"m\"")));
   ExpectError(Edit("seed = 7", "packing_unit = \"mm\""), {"[fill] packing_unit", "packing file"});
+  ExpectError(Edit("seed = 7", "method = \"pour\""), {"[fill] method", "lattice, deposition"});
+  ExpectError(Edit("height_mm = 30.0", "packing = \"pack.txt\"\nmethod = \"deposition\""),
+              {"[fill] method", "its own fill"});
+  EXPECT_EQ(Parse(kScene).fill.method, FillMethod::kLattice);
+  EXPECT_EQ(Parse(Edit("seed = 7", "method = \"deposition\"")).fill.method,
+            FillMethod::kDeposition);
 }
 
 TEST_F(SceneTest, FillNeedsAHeightSomewhere) {
@@ -215,12 +221,20 @@ TEST_F(SceneTest, RejectsBadPistonAndRun) {
   ExpectError(Edit("duration_s = 0.5", "duration_s = 0.5\nstall_s = 0.6"),
               {"[run] stall_s", "shorter than duration_s"});
   ExpectError(Edit("duration_s = 0.5", "duration_s = 0.5\nthreads = -1"), {"[run] threads"});
+  // 0 is every CPU the machine has, resolved when the file is read.
+  EXPECT_GE(Parse(Edit("duration_s = 0.5", "duration_s = 0.5\nthreads = 0")).run.threads, 1);
 }
 
 TEST_F(SceneTest, RejectsBadOutputSnapshotsScaling) {
   ExpectError(Edit("interval_s = 0.01", "interval_s = 1.0"), {"[output] interval_s", "duration_s"});
   ExpectError(Edit("Q_window_s = 0.05", "Q_window_s = 0.001"),
               {"[output] Q_window_s", "at least interval_s"});
+  ExpectError(Edit("Q_window_s = 0.05", "Q_window_s = 0.05\ncheckpoint_min = -1"),
+              {"[output] checkpoint_min", ">= 0"});
+  EXPECT_FALSE(Parse(kScene).output.checkpoint_min);  // the default: decided by the cost
+  EXPECT_EQ(Parse(Edit("Q_window_s = 0.05", "Q_window_s = 0.05\ncheckpoint_min = 0.5"))
+                .output.checkpoint_min,
+            0.5);
   ExpectError(std::string(kScene) + "[snapshots]\ninterval_s = -1.0\n",
               {"[snapshots] interval_s", ">= 0"});
   ExpectError(std::string(kScene) + "[snapshots]\nduring_fill = true\n",

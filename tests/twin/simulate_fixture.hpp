@@ -30,6 +30,8 @@ struct SceneOptions {
   double softening = 100;
   double interval_s = 0.01;
   double Q_window_s = 0.05;
+  std::string fill_method = "lattice";
+  std::optional<double> checkpoint_min;  // [output] checkpoint_min, unset: the default
 };
 
 class SimulateTest : public ::testing::Test {
@@ -55,11 +57,13 @@ class SimulateTest : public ::testing::Test {
     std::string text = fmt::format(
         "experiment = \"{}\"\n[material]\nyoung_modulus_Pa = 70e6\npoisson_ratio = 0.25\n"
         "restitution = 0.95\nfriction = 0.5\n[time_step]\nfraction_of_limit = {}\n[fill]\n"
-        "height_mm = {}\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\nstall_s = {}\n"
-        "threads = {}\n[output]\ninterval_s = {}\nQ_window_s = {}\n[scaling]\n"
+        "height_mm = {}\nmethod = \"{}\"\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\n"
+        "stall_s = {}\nthreads = {}\n[output]\ninterval_s = {}\nQ_window_s = {}\n{}[scaling]\n"
         "stiffness_softening = {}\n",
-        exp, o.fraction, o.fill_mm, o.seed, o.until, o.duration_s, std::min(0.05, o.duration_s / 2),
-        o.threads, o.interval_s, o.Q_window_s, o.softening);
+        exp, o.fraction, o.fill_mm, o.fill_method, o.seed, o.until, o.duration_s,
+        std::min(0.05, o.duration_s / 2), o.threads, o.interval_s, o.Q_window_s,
+        o.checkpoint_min ? fmt::format("checkpoint_min = {}\n", *o.checkpoint_min) : "",
+        o.softening);
     if (o.piston)
       text += fmt::format("[piston]\npresent = true\noverweight_g = {}\nsettle_s = 0.02\n",
                           o.overweight_g);
@@ -74,6 +78,7 @@ class SimulateTest : public ::testing::Test {
     o.packing_cache = dir_ / "packings";
     o.interrupt_after_s = interrupt_after_s;
     o.resume = resume;
+    o.cost_cache = dir_ / "cost_cache";
     return Simulate(scene, o);
   }
   silotwin::Run Series(const std::string& out) { return ReadRuns(dir_ / out).at(0); }

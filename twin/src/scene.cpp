@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -81,6 +82,10 @@ FillSettings ReadFill(const TomlSection& root, const std::filesystem::path& base
                                      "got {:g})",
                                      exp.silo.height_mm, *f.height_mm));
 
+  const std::string method = t->choice("method", {"lattice", "deposition"}, std::string("lattice"));
+  f.method = method == "deposition" ? FillMethod::kDeposition : FillMethod::kLattice;
+  if (packing && t->has("method"))
+    t->fail("method", "an imported packing is its own fill: drop method or packing");
   const std::string dist =
       t->choice("size_distribution", {"monodisperse", "uniform"}, std::string("monodisperse"));
   f.size_distribution =
@@ -137,6 +142,10 @@ RunSettings ReadRun(const TomlSection& root, bool piston_present) {
     t.fail("stall_s", fmt::format("must be shorter than duration_s = {:g} (got {:g})", r.duration_s,
                                   r.stall_s));
   r.threads = static_cast<int>(t.optional_integer("threads", 0, 1024).value_or(1));
+  // 0: all the machine has (resolved here, so that the engine, the packing key and the cost
+  // estimate see the count the run uses).
+  if (r.threads == 0)
+    r.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   return r;
 }
 
@@ -153,6 +162,7 @@ OutputSettings ReadOutput(const TomlSection& root, const RunSettings& run) {
     t->fail("Q_window_s", fmt::format("must be at least interval_s = {:g}, or samples of Q would "
                                       "skip crossings (got {:g})",
                                       o.interval_s, o.Q_window_s));
+  o.checkpoint_min = t->optional_number("checkpoint_min", {NonNegative()});
   return o;
 }
 
@@ -268,6 +278,10 @@ std::string ToString(StopRule rule) {
 
 std::string ToString(SizeDistribution d) {
   return d == SizeDistribution::kUniform ? "uniform" : "monodisperse";
+}
+
+std::string ToString(FillMethod m) {
+  return m == FillMethod::kDeposition ? "deposition" : "lattice";
 }
 
 }  // namespace silotwin::twin

@@ -11,12 +11,13 @@
 //   [material]   young_modulus_Pa, poisson_ratio, restitution, friction, wall_friction (optional:
 //                else the friction's, and follows it), rolling_friction (optional, 0 = off)
 //   [time_step]  step_s  |  fraction_of_limit      (exactly one), allow_above_limit = false
-//   [fill]       height_mm | grains (else the experiment's fill_height_mm), size_distribution,
-//                size_spread, seed, settle_ke_per_grain_J, packing (an "x y z r" file),
-//                packing_unit
+//   [fill]       height_mm | grains (else the experiment's fill_height_mm), method = "lattice" |
+//                "deposition", size_distribution, size_spread, seed, settle_ke_per_grain_J,
+//                settle_max_s, packing (an "x y z r" file, instead of a method), packing_unit
 //   [piston]     present, overweight_g (else the experiment's), settle_s
 //   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads
-//   [output]     interval_s, Q_window_s
+//   [output]     interval_s, Q_window_s, checkpoint_min (0 = none; default: every 5 min for a
+//                run projected past 10 min)
 //   [snapshots]  interval_s (0 = none), during_fill
 //   [scaling]    stiffness_softening (>= 1: Y used = Y / softening), coarse_graining (>= 1)
 #pragma once
@@ -50,9 +51,19 @@ struct TimeStepSettings {
 
 enum class SizeDistribution { kMonodisperse, kUniform };
 
+// How the grains are put into the tube before they settle behind the plug.
+//  kLattice     all at once on a jittered loose lattice (spacing 1.1 d) that falls by its excess
+//               height over the packed column: simple, but the fall (and the rebound) is most of
+//               the settling time, which grows with the square root of the column's height.
+//  kDeposition  one by one, each dropped and rolled to rest on what is there (DepositSpheres,
+//               deposition.hpp): a poured packing at nearly its final density, so settling only
+//               loads the contacts. The quick fill for a full-size column.
+enum class FillMethod { kLattice, kDeposition };
+
 struct FillSettings {
   std::optional<double> height_mm;  // packed column height to fill
   std::optional<long long> grains;  // or an explicit count
+  FillMethod method = FillMethod::kLattice;
   SizeDistribution size_distribution = SizeDistribution::kMonodisperse;
   double size_spread = 0.0;  // uniform: d in [d (1 - s), d (1 + s)]
   std::uint64_t seed = 1;
@@ -75,13 +86,18 @@ struct RunSettings {
   double duration_s =
       1.0;                // discharge time limit (the only rule for kTime, a bound for the others)
   double stall_s = 0.05;  // empty: no grain crossed for this long; landed: piston still this long
-  int threads = 1;        // 0 = all available
+  int threads = 1;        // the file's 0 (all available) is resolved to the machine's count
 };
 
 struct OutputSettings {
   double interval_s = 0.005;  // time-series sampling
   double Q_window_s = 0.05;   // centred window for Q from the crossing times
+  // Minutes of wall time between checkpoints (the resume state, written atomically); 0 = none.
+  // Unset: kAutoCheckpointMin for a run projected past kAutoCheckpointAboveMin, else none.
+  std::optional<double> checkpoint_min;
 };
+inline constexpr double kAutoCheckpointMin = 5.0;
+inline constexpr double kAutoCheckpointAboveMin = 10.0;
 
 struct SnapshotSettings {
   double interval_s = 0.0;  // 0 = no snapshots
@@ -134,5 +150,6 @@ bool LooksLikeScene(const std::filesystem::path& file);
 
 std::string ToString(StopRule rule);
 std::string ToString(SizeDistribution d);
+std::string ToString(FillMethod m);
 
 }  // namespace silotwin::twin

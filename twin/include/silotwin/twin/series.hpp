@@ -27,6 +27,23 @@ struct Sample {
   double E_el_J = 0;         // normal + tangential springs
 };
 
+// Sample's fields by name, in the order above: visit(name, field) for each (the resume file
+// stores them so). S is Sample or const Sample.
+template <typename S, typename Visit>
+void VisitSample(S& s, Visit&& visit) {
+  visit("t_s", s.t_s);
+  visit("h_mm", s.h_mm);
+  visit("N_in_silo", s.N_in_silo);
+  visit("piston_z_mm", s.piston_z_mm);
+  visit("piston_v_mm_s", s.piston_v_mm_s);
+  visit("P_bottom_Pa", s.P_bottom_Pa);
+  visit("P_mean_Pa", s.P_mean_Pa);
+  visit("W_D_W", s.W_D_W);
+  visit("W_in_W", s.W_in_W);
+  visit("E_kin_J", s.E_kin_J);
+  visit("E_el_J", s.E_el_J);
+}
+
 // Energy balance of a discharge, cumulative from the opening of the orifice.
 struct EnergyBalance {
   double work_in_J = 0;     // gravity (grains and piston) + external load

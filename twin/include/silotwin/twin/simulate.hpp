@@ -19,7 +19,11 @@
 // that names the grain and where the state at that moment and the series so far were saved.
 // Interruption (the flag, e.g. set by SIGINT/SIGTERM) saves the full state to RUN.h5.resume and the
 // series so far to RUN.h5; `resume` continues bit-exactly from that state (same scene, same
-// threads).
+// threads). Checkpoints ([output] checkpoint_min; by default every kAutoCheckpointMin minutes of
+// wall time for a run EstimateCost projects past kAutoCheckpointAboveMin) write the same state
+// to the same file, atomically, while the run goes on (and the series so far to RUN.h5, status
+// "checkpoint"), so that a run killed without warning (SIGKILL, out of memory, a lost node)
+// resumes from its last checkpoint, bit-exactly as well.
 #pragma once
 
 #include <atomic>
@@ -28,6 +32,7 @@
 #include <optional>
 #include <string>
 
+#include "silotwin/twin/cost.hpp"
 #include "silotwin/twin/scene.hpp"
 
 namespace silotwin::twin {
@@ -49,6 +54,17 @@ struct SimulateOptions {
   // columns) and the engine runs its batched pair law instead of the exact tally's scalar one:
   // for a replay that reads only Q, h and the bottom pressure (a calibration).
   bool energy_balance = true;
+  // Where the engine's measured speed is cached (cost.hpp), for the default checkpoint decision.
+  std::filesystem::path cost_cache = DefaultCostCacheDir();
+};
+
+// What one phase of a run cost this invocation.
+struct PhaseCost {
+  double simulated_s = 0;
+  std::uint64_t steps = 0;
+  double particle_steps = 0;  // grains present x steps, summed
+  double wall_s = 0;
+  double particle_steps_per_s() const { return wall_s > 0 ? particle_steps / wall_s : 0; }
 };
 
 struct SimulateSummary {
@@ -64,6 +80,11 @@ struct SimulateSummary {
   double closure_error = 0;  // |in - out| / in of the energy balance (NaN: not tallied)
   double wall_s = 0;         // this invocation
   double particle_steps_per_s = 0;
+  PhaseCost settle, piston, discharge;  // this invocation's share of each phase
+  double engine_bytes_per_parcel = 0;   // Engine::allocated_bytes over the parcels, at the opening
+  double checkpoint_period_s = 0;       // 0: no checkpoints
+  int checkpoints = 0;                  // written by this invocation
+  double checkpoint_wall_s = 0;         // spent writing them
   bool packing_reused = false;
   std::filesystem::path packing_file;
   std::filesystem::path resume_file;  // where an interrupted run left its state
