@@ -1,4 +1,5 @@
-// silotwin check FILE...: validates experiment files and prints what follows from them.
+// silotwin check FILE...: validates experiment and scene files and prints what follows from them;
+// for a scene, what its replay will cost.
 #include <cstdio>
 
 #include <fmt/format.h>
@@ -7,6 +8,7 @@
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/experiment.hpp"
+#include "silotwin/twin/cost.hpp"
 #include "silotwin/twin/scene.hpp"
 #include "silotwin/twin/simulate.hpp"
 
@@ -73,24 +75,75 @@ void PrintScene(const twin::Scene& s) {
              twin::ToString(s.run.until), s.run.duration_s, s.run.threads);
 }
 
+// "45 s", "12 min", "3.4 h".
+std::string Duration(double s) {
+  if (s < 120) return fmt::format("{:.0f} s", s);
+  if (s < 7200) return fmt::format("{:.0f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
+
+// What the replay will cost (twin::EstimateCost), and whether it will checkpoint.
+void PrintCost(const twin::Scene& s, bool measure) {
+  twin::CostOptions o;
+  o.measure = measure;
+  const twin::ReplayCost c = twin::EstimateCost(s, o);
+  const std::string fill =
+      s.fill.packing ? "imported packing" : "fill by " + twin::ToString(s.fill.method);
+  fmt::print("  cost, fill       {:.3g} particle-steps: settling ~{:.3g} s simulated ({}){}\n",
+             c.settle.particle_steps + c.piston.particle_steps, c.settle.simulated_s, fill,
+             s.piston.present ? fmt::format(", piston {:g} s", c.piston.simulated_s) : "");
+  fmt::print("  cost, discharge  {:.3g} particle-steps: ~{:.3g} s simulated ({}, Q = {:.4g}/s)\n",
+             c.discharge.particle_steps, c.discharge.simulated_s, c.discharge_basis,
+             c.beverloo_Q_per_s);
+  if (!c.speed) return;
+  const twin::EngineSpeed& v = *c.speed;
+  o.energy_balance = false;
+  const double without = twin::EstimateCost(s, o).wall_s();
+  fmt::print(
+      "  projected        {} on this machine at {} threads (fill {}, discharge {}; without the "
+      "energy balance {}); {} of CPU time\n",
+      Duration(c.wall_s()), v.threads, Duration(c.settle.wall_s + c.piston.wall_s),
+      Duration(c.discharge.wall_s), Duration(without), Duration(c.cpu_s()));
+  fmt::print(
+      "  engine speed     {:.3g} particle-steps/s, {:.3g} with the energy tally, at a load of "
+      "{:.1f} ({:.3g} and {:.3g} per CPU-second; {} parcels of this scene, {}: {})\n",
+      v.plain_per_s, v.tallied_per_s, v.load_average, v.plain_per_cpu_s, v.tallied_per_cpu_s,
+      v.parcels, v.from_cache ? "cached" : "measured now", v.cache_file.string());
+  const double period_min = s.output.checkpoint_min.value_or(
+      c.wall_s() > 60 * twin::kAutoCheckpointAboveMin ? twin::kAutoCheckpointMin : 0);
+  fmt::print("  checkpoints      {}\n",
+             period_min > 0 ? fmt::format("every {:g} min of wall time (RUN.h5.resume)", period_min)
+                            : std::string("none"));
+}
+
 }  // namespace
 
 CommandRunner SetupCheck(CLI::App& cmd) {
   auto files = std::make_shared<std::vector<std::string>>();
+  auto no_measure = std::make_shared<bool>(false);
   cmd.add_option("files", *files, "experiment or scene (.toml) files to validate")->required();
+  cmd.add_flag("--no-measure", *no_measure,
+               "scenes: print the particle-steps only, without measuring the engine's speed");
   cmd.footer(
       "Examples:\n"
       "  silotwin check data_samples/reference/experiment.toml\n"
       "  silotwin check data_samples/*/experiment.toml\n"
-      "Every file is checked; the exit status is 2 if any of them breaks a rule.");
-  return [files]() {
+      "  silotwin check data_samples/scenes/reference_full.toml\n"
+      "Every file is checked; the exit status is 2 if any of them breaks a rule.\n"
+      "For a scene, the cost of its replay is projected from a short measurement of the engine's\n"
+      "speed on this machine (a few seconds), cached per build, machine, threads and contact law\n"
+      "in $SILOTWIN_CACHE_DIR, else $XDG_CACHE_HOME/silotwin, else ~/.cache/silotwin.");
+  return [files, no_measure]() {
     int status = kExitOk;
     for (const auto& file : *files) {
       try {
-        if (twin::LooksLikeScene(file))
-          PrintScene(twin::LoadScene(file));
-        else
+        if (twin::LooksLikeScene(file)) {
+          const twin::Scene scene = twin::LoadScene(file);
+          PrintScene(scene);
+          PrintCost(scene, !*no_measure);
+        } else {
           PrintExperiment(LoadExperiment(file));
+        }
       } catch (const InputError& e) {
         spdlog::error("{}", e.what());
         status = kExitBadInput;

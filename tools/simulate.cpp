@@ -1,7 +1,10 @@
 // silotwin simulate SCENE -o RUN.h5: replays a scene in the DEM engine, from the fill to the end of
 // the discharge, into the shared time-series format (and snapshots, if the scene asks for them).
+#include <algorithm>
 #include <atomic>
 #include <csignal>
+#include <fstream>
+#include <string>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -17,6 +20,27 @@ namespace {
 
 std::atomic<bool> g_interrupt{false};
 extern "C" void OnSignal(int) { g_interrupt.store(true); }
+
+// This invocation's share of a phase, when it ran any of it.
+void PrintPhase(const char* name, const twin::PhaseCost& c) {
+  if (c.steps == 0) return;
+  fmt::print(
+      "  {:<16} {:.4g} s simulated, {} steps, {:.4g} particle-steps in {:.1f} s wall: "
+      "{:.3g} particle-steps/s\n",
+      name, c.simulated_s, c.steps, c.particle_steps, c.wall_s, c.particle_steps_per_s());
+}
+
+// The process's peak resident set (VmHWM), bytes.
+double PeakRssBytes() {
+  std::ifstream status("/proc/self/status");
+  for (std::string key; status >> key;)
+    if (key == "VmHWM:") {
+      double kib = 0;
+      status >> kib;
+      return 1024 * kib;
+    }
+  return 0;
+}
 
 struct SimulateArgs {
   std::string scene;
@@ -49,8 +73,11 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
       "  silotwin simulate data_samples/scenes/forced_small.toml -o forced.h5\n"
       "  silotwin simulate data_samples/scenes/forced_small.toml -o forced.h5 --resume\n"
       "Ctrl-C or SIGTERM saves the state to RUN.h5.resume and the series so far to RUN.h5 (exit "
-      "status 1); --resume continues it bit-exactly. Snapshots (if the scene asks) go to RUN.xdmf "
-      "and RUN.snapshots/.");
+      "status 1); --resume continues it bit-exactly. A long run also writes that state every few "
+      "minutes ([output] checkpoint_min; by default every 5 min for a run projected past 10 min),\n"
+      "so that one killed without warning (SIGKILL, out of memory, a lost node) resumes from its "
+      "last checkpoint with --resume, bit-exactly too. Snapshots (if the scene asks) go to "
+      "RUN.xdmf and RUN.snapshots/.");
   return [a]() {
     const twin::Scene scene = twin::LoadScene(a->scene);
     twin::SimulateOptions o;
@@ -90,6 +117,16 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
       fmt::print("  energy closure   {:.3g} % of the work put in\n", 100 * s.closure_error);
     fmt::print("  speed            {:.1f} s wall, {:.3g} particle-steps/s\n", s.wall_s,
                s.particle_steps_per_s);
+    PrintPhase("settle", s.settle);
+    PrintPhase("piston", s.piston);
+    PrintPhase("discharge", s.discharge);
+    const double peak = PeakRssBytes();
+    fmt::print("  memory           engine {:.0f} B/parcel; peak RSS {:.0f} MiB ({:.0f} B/parcel)\n",
+               s.engine_bytes_per_parcel, peak / (1 << 20),
+               peak / static_cast<double>(std::max<std::size_t>(1, s.parcels)));
+    if (s.checkpoint_period_s > 0)
+      fmt::print("  checkpoints      {} written (every {:g} min, {:.1f} s writing)\n",
+                 s.checkpoints, s.checkpoint_period_s / 60, s.checkpoint_wall_s);
     fmt::print("  output           {}{}\n", a->output, a->csv.empty() ? "" : ", " + a->csv);
     return kExitOk;
   };
