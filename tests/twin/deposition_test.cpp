@@ -15,6 +15,7 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/twin/deposition.hpp"
+#include "simulate_fixture.hpp"
 
 namespace silotwin::twin {
 namespace {
@@ -165,6 +166,38 @@ TEST(Deposition, TheSeedDecidesThePackingAndNothingElse) {
   EXPECT_TRUE(same);
   EXPECT_TRUE(differ);
   EXPECT_THROW(DepositSpheres(4e-4, radii, 1), InputError);  // wider than the tube
+}
+
+}  // namespace
+}  // namespace silotwin::twin
+
+namespace silotwin::twin {
+namespace {
+
+// The deposited fill ([fill] method = "deposition") against the loose lattice it replaces, on the
+// same small unforced silo: it settles in a fraction of the lattice's simulated time (no fall, no
+// rebound), into a column of the same packing fraction, which flows at the same rate (within
+// three standard errors of the two block-averaged rates).
+TEST_F(SimulateTest, DepositedColumnSettlesSoonerAndFlowsLikeTheLatticeOne) {
+  SceneOptions o;
+  o.fill_mm = 10;
+  o.duration_s = 0.2;
+  const SimulateSummary lattice = Run(MakeScene(o, "lattice"), "lattice.h5");
+  o.fill_method = "deposition";
+  const SimulateSummary deposited = Run(MakeScene(o, "deposited"), "deposited.h5");
+  ASSERT_TRUE(lattice.finished && deposited.finished);
+  const silotwin::Run a = Series("lattice.h5"), b = Series("deposited.h5");
+  const double phi_a = a.numbers.at("packing_fraction"), phi_b = b.numbers.at("packing_fraction");
+  const RateWithError qa = BlockRate(a.at("t_s").values, a.at("N_in_silo").values, 0.03, 0.2, 6);
+  const RateWithError qb = BlockRate(b.at("t_s").values, b.at("N_in_silo").values, 0.03, 0.2, 6);
+  std::printf(
+      "settled after %.4f s (lattice) and %.4f s (deposited); packing fraction %.3f and "
+      "%.3f; Q %.0f +- %.0f and %.0f +- %.0f /s\n",
+      lattice.fill_time_s, deposited.fill_time_s, phi_a, phi_b, qa.rate, qa.std_error, qb.rate,
+      qb.std_error);
+  EXPECT_LT(deposited.fill_time_s, 0.5 * lattice.fill_time_s);
+  EXPECT_NEAR(phi_b, phi_a, 0.02);
+  EXPECT_LT(std::abs(qa.rate - qb.rate), 3 * std::hypot(qa.std_error, qb.std_error));
 }
 
 }  // namespace
