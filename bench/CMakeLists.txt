@@ -1,5 +1,5 @@
 # Benchmarks: run time against error, never part of the test suite.
-foreach(module dem twin vision calibration)
+foreach(module dem twin vision calibration full_size)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
