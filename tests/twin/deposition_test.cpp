@@ -168,12 +168,6 @@ TEST(Deposition, TheSeedDecidesThePackingAndNothingElse) {
   EXPECT_THROW(DepositSpheres(4e-4, radii, 1), InputError);  // wider than the tube
 }
 
-}  // namespace
-}  // namespace silotwin::twin
-
-namespace silotwin::twin {
-namespace {
-
 // The deposited fill ([fill] method = "deposition") against the loose lattice it replaces, on the
 // same small unforced silo: it settles in a fraction of the lattice's simulated time (no fall, no
 // rebound), into a column of the same packing fraction, which flows at the same rate (within

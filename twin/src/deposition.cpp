@@ -262,12 +262,7 @@ class Depositor {
       m.on.clear();
       return;
     }
-    if (event.kind == Support::kBase) {
-      m.rest = Rest::kOnBase;
-      return;
-    }
-    m.left.reset();
-    m.on.push_back(event);
+    arrive(m, event);
   }
 
   // ---- rolling around the axis through two grains A, B ----
@@ -346,13 +341,7 @@ class Depositor {
         leave(m, what == kLeaveA ? 0 : 1);
         return;
       case kContact:
-        if (event.kind == Support::kBase) {
-          m.rest = Rest::kOnBase;
-          return;
-        }
-        m.left.reset();
-        m.on.push_back(event);
-        return;
+        return arrive(m, event);
     }
   }
 
