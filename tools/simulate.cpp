@@ -26,8 +26,9 @@ void PrintPhase(const char* name, const twin::PhaseCost& c) {
   if (c.steps == 0) return;
   fmt::print(
       "  {:<16} {:.4g} s simulated, {} steps, {:.4g} particle-steps in {:.1f} s wall: "
-      "{:.3g} particle-steps/s\n",
-      name, c.simulated_s, c.steps, c.particle_steps, c.wall_s, c.particle_steps_per_s());
+      "{:.3g} particle-steps/s ({:.1f} CPU-s: {:.3g} per CPU-second)\n",
+      name, c.simulated_s, c.steps, c.particle_steps, c.wall_s, c.particle_steps_per_s(), c.cpu_s,
+      c.particle_steps_per_cpu_s());
 }
 
 // The process's peak resident set (VmHWM), bytes.

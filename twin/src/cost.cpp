@@ -18,6 +18,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "cpu_time.hpp"
 #include "fill.hpp"
 #include "silo.hpp"
 #include "silotwin/core/atomic_file.hpp"
@@ -99,12 +100,6 @@ std::filesystem::path SpeedFile(const std::filesystem::path& dir, const std::str
   return dir / fmt::format("engine_speed-{:016x}.toml", HashText(key));
 }
 
-double CpuSeconds() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
-}
-
 double LoadAverage() {
   double load = 0;
   return getloadavg(&load, 1) == 1 ? load : 0.0;
@@ -162,10 +157,10 @@ void WriteCachedSpeed(const EngineSpeed& sp) {
 // Particle-steps per second of wall time and of CPU time, over `steps` steps of the engine.
 std::pair<double, double> Rates(dem::Engine& e, int steps) {
   const auto start = Clock::now();
-  const double cpu0 = CpuSeconds();
+  const double cpu0 = ProcessCpuSeconds();
   for (int k = 0; k < steps; ++k) e.step();
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  const double cpu = CpuSeconds() - cpu0;
+  const double cpu = ProcessCpuSeconds() - cpu0;
   const double work = static_cast<double>(e.size()) * steps;
   const double huge = std::numeric_limits<double>::max();
   return {wall > 0 ? work / wall : huge, cpu > 0 ? work / cpu : huge};

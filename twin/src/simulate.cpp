@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "cpu_time.hpp"
 #include "fill.hpp"
 #include "silotwin/core/hdf5.hpp"
 #include "silotwin/core/paths.hpp"
@@ -73,9 +74,12 @@ void Simulation::step() {
 
 void Simulation::book_wall_time() {
   const Clock::time_point now = Clock::now();
-  cost_[std::min(static_cast<int>(b_.phase), 2)].wall_s +=
-      std::chrono::duration<double>(now - phase_clock_).count();
+  const double cpu = ProcessCpuSeconds();
+  PhaseCost& c = cost_[std::min(static_cast<int>(b_.phase), 2)];
+  c.wall_s += std::chrono::duration<double>(now - phase_clock_).count();
+  c.cpu_s += cpu - phase_cpu_s_;
   phase_clock_ = now;
+  phase_cpu_s_ = cpu;
 }
 
 void Simulation::start_fresh() {
@@ -287,6 +291,7 @@ void Simulation::checkpoint_if_due() {
 
 SimulateSummary Simulation::run() {
   phase_clock_ = Clock::now();  // the insertion is the fill's, the loading the phase's it resumes
+  phase_cpu_s_ = ProcessCpuSeconds();
   if (o_.resume)
     load_resume();
   else

@@ -76,6 +76,7 @@ class Simulation {
   // this invocation's accounting
   PhaseCost cost_[3];  // settle, piston, discharge
   Clock::time_point start_ = Clock::now(), phase_clock_ = Clock::now();
+  double phase_cpu_s_ = 0;  // ProcessCpuSeconds() when the phase's booking began
   double engine_bytes_ = 0;
   double checkpoint_period_s_ = 0;
   Clock::time_point last_checkpoint_ = Clock::now();

@@ -64,7 +64,9 @@ struct PhaseCost {
   std::uint64_t steps = 0;
   double particle_steps = 0;  // grains present x steps, summed
   double wall_s = 0;
+  double cpu_s = 0;  // CPU time of the process, all threads
   double particle_steps_per_s() const { return wall_s > 0 ? particle_steps / wall_s : 0; }
+  double particle_steps_per_cpu_s() const { return cpu_s > 0 ? particle_steps / cpu_s : 0; }
 };
 
 struct SimulateSummary {
