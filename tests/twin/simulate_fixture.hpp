@@ -57,11 +57,13 @@ class SimulateTest : public ::testing::Test {
     std::string text = fmt::format(
         "experiment = \"{}\"\n[material]\nyoung_modulus_Pa = 70e6\npoisson_ratio = 0.25\n"
         "restitution = 0.95\nfriction = 0.5\n[time_step]\nfraction_of_limit = {}\n[fill]\n"
-        "height_mm = {}\nmethod = \"{}\"\nseed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\n"
+        "height_mm = {}\n{}seed = {}\n[run]\nuntil = \"{}\"\nduration_s = {}\n"
         "stall_s = {}\nthreads = {}\n[output]\ninterval_s = {}\nQ_window_s = {}\n{}[scaling]\n"
         "stiffness_softening = {}\n",
-        exp, o.fraction, o.fill_mm, o.fill_method, o.seed, o.until, o.duration_s,
-        std::min(0.05, o.duration_s / 2), o.threads, o.interval_s, o.Q_window_s,
+        exp, o.fraction, o.fill_mm,
+        o.fill_method == "lattice" ? "" : fmt::format("method = \"{}\"\n", o.fill_method), o.seed,
+        o.until, o.duration_s, std::min(0.05, o.duration_s / 2), o.threads, o.interval_s,
+        o.Q_window_s,
         o.checkpoint_min ? fmt::format("checkpoint_min = {}\n", *o.checkpoint_min) : "",
         o.softening);
     if (o.piston)

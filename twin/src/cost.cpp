@@ -25,6 +25,7 @@
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/paths.hpp"
 #include "silotwin/core/toml_reader.hpp"
+#include "silotwin/dem/packing.hpp"
 #include "silotwin/twin/simulate.hpp"
 
 namespace silotwin::twin {
@@ -265,7 +266,10 @@ double ReplayCost::cpu_s() const {
 ReplayCost EstimateCost(const Scene& scene, const CostOptions& options) {
   ReplayCost c;
   c.dt_s = SceneTimeStep(scene);
-  c.parcels = scene.parcel_count();
+  // An imported packing brings its own count (the scene's is the experiment's fill).
+  c.parcels = scene.fill.packing
+                  ? static_cast<long long>(dem::ReadPacking(*scene.fill.packing).size())
+                  : scene.parcel_count();
   const auto n = static_cast<double>(c.parcels);
   c.settle.simulated_s = ExpectedSettleTime(scene);
   c.settle.particle_steps = n * c.settle.simulated_s / c.dt_s;
