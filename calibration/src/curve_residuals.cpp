@@ -12,69 +12,29 @@
 namespace silotwin::calib {
 
 std::size_t MeasuredTarget::residual_count(const ResidualOptions& o) const {
-  return (o.use_Q_of_h ? h_cell_mm.size() : 0) + (o.use_h_of_t ? h_cell_mm.size() : 0) +
-         (measured_P_bottom ? h_cell_mm.size() : 0);
+  return (o.use_Q_of_h ? cells.count : 0) + (o.use_h_of_t ? cells.count : 0) +
+         (measured_P_bottom ? cells.count : 0);
 }
 
-CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells,
-                         const std::string& column, const std::string& error_column) {
-  const auto& t = run.at("t_s").values;
-  const auto& h = run.at("h_mm").values;
-  const auto& q = run.at(column).values;
-  const Column* q_err = run.find(error_column);
-  const double width = (h_top_mm - h_bottom_mm) / static_cast<double>(cells);
-  std::vector<std::size_t> cell_of(run.rows(), cells);  // `cells` = outside
-  CellMeans m;
-  m.mean.assign(cells, 0.0);
-  m.t_s.assign(cells, 0.0);
-  m.samples.assign(cells, 0);
-  std::vector<double> err_sum(cells, 0.0);
-  for (std::size_t i = 0; i < run.rows(); ++i) {
-    if (!(h[i] <= h_top_mm && h[i] >= h_bottom_mm) || !std::isfinite(q[i])) continue;
-    // Cell 0 at the top: the order in which a discharge passes them.
-    const auto c = std::min(cells - 1, static_cast<std::size_t>((h_top_mm - h[i]) / width));
-    cell_of[i] = c;
-    m.mean[c] += q[i];
-    m.t_s[c] += t[i];
-    if (q_err) err_sum[c] += q_err->values[i];
-    ++m.samples[c];
-  }
-  for (std::size_t c = 0; c < cells; ++c) {
+CellMeans MeansOverCells(const Run& run, const HeightCells& cells, const std::string& column,
+                         const std::string& error_column) {
+  const Column* err = run.find(error_column);
+  CellMeans m = MeansInCells(cells, run.at("h_mm").values, run.at(column).values,
+                             err ? std::span<const double>(err->values) : std::span<const double>(),
+                             run.at("t_s").values);
+  for (std::size_t c = 0; c < cells.count; ++c)
     if (m.samples[c] == 0)
       throw RunError(
           fmt::format("{}: no {} sample with h in {:.4g} .. {:.4g} mm: the run does not "
                       "cover the fitted window",
-                      run.name, column, h_top_mm - width * static_cast<double>(c + 1),
-                      h_top_mm - width * static_cast<double>(c)));
-    m.mean[c] /= static_cast<double>(m.samples[c]);
-    m.t_s[c] /= static_cast<double>(m.samples[c]);
-  }
-  // Scatter about the cell means and its lag-one autocorrelation, pooled over the window.
-  double ss = 0, lag = 0;
-  std::size_t n = 0, pairs = 0;
-  for (std::size_t i = 0; i < run.rows(); ++i) {
-    if (cell_of[i] == cells) continue;
-    const double d = q[i] - m.mean[cell_of[i]];
-    ss += d * d;
-    ++n;
-    if (i + 1 < run.rows() && cell_of[i + 1] == cell_of[i]) {
-      lag += d * (q[i + 1] - m.mean[cell_of[i]]);
-      ++pairs;
-    }
-  }
-  const double variance = n > cells ? ss / static_cast<double>(n - cells) : 0.0;
-  const double rho =
-      (pairs > 0 && ss > 0)
-          ? std::clamp(lag / static_cast<double>(pairs) / (ss / static_cast<double>(n)), 0.0, 0.95)
-          : 0.0;
-  m.error.resize(cells);
-  for (std::size_t c = 0; c < cells; ++c) {
-    const double n_eff = static_cast<double>(m.samples[c]) * (1 - rho) / (1 + rho);
-    const double per_sample =
-        q_err ? err_sum[c] / static_cast<double>(m.samples[c]) : std::sqrt(variance);
-    m.error[c] = per_sample / std::sqrt(std::max(1.0, n_eff));
-  }
+                      run.name, column, cells.lower_edge_mm(c), cells.lower_edge_mm(c + 1)));
   return m;
+}
+
+CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells,
+                         const std::string& column, const std::string& error_column) {
+  return MeansOverCells(run, HeightCells::Spanning(h_bottom_mm, h_top_mm, cells), column,
+                        error_column);
 }
 
 namespace {
@@ -102,33 +62,11 @@ HeightRange WindowHeights(const Run& run, const WindowOptions& options) {
   return range;
 }
 
-// The mean of several runs' cell means, each cell's error that of the mean.
-CellMeans Average(const std::vector<CellMeans>& runs) {
-  CellMeans avg = runs.front();
-  const double n = static_cast<double>(runs.size());
-  for (std::size_t c = 0; c < avg.mean.size(); ++c) {
-    double mean = 0, var = 0, t = 0;
-    std::size_t samples = 0;
-    for (const CellMeans& r : runs) {
-      mean += r.mean[c];
-      var += r.error[c] * r.error[c];
-      t += r.t_s[c];
-      samples += r.samples[c];
-    }
-    avg.mean[c] = mean / n;
-    avg.error[c] = std::sqrt(var) / n;
-    avg.t_s[c] = t / n;
-    avg.samples[c] = samples;
-  }
-  return avg;
-}
-
 CellMeans MeasuredCells(const Run& run, const MeasuredTarget& target, const std::string& column,
                         const std::string& error_column) {
   CellMeans m;
   try {
-    m = MeansOverCells(run, target.h_bottom_mm, target.h_top_mm, target.h_cell_mm.size(), column,
-                       error_column);
+    m = MeansOverCells(run, target.cells, column, error_column);
   } catch (const RunError& e) {
     throw InputError(fmt::format("{} (use fewer cells)", e.what()));
   }
@@ -137,7 +75,7 @@ CellMeans MeasuredCells(const Run& run, const MeasuredTarget& target, const std:
       throw InputError(
           fmt::format("{}: {} has no scatter and no {} column near h = {:.4g} mm: its error is "
                       "unknown",
-                      run.name, column, error_column, target.h_cell_mm[c]));
+                      run.name, column, error_column, target.cells.center_mm(c)));
   return m;
 }
 
@@ -178,10 +116,7 @@ MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& o
     throw InputError(fmt::format(
         "the repeats {} of one load share no column height that all their windows cover",
         target.run));
-  const double width =
-      (target.h_top_mm - target.h_bottom_mm) / static_cast<double>(options.h_cells);
-  for (std::size_t c = 0; c < options.h_cells; ++c)
-    target.h_cell_mm.push_back(target.h_top_mm - width * (static_cast<double>(c) + 0.5));
+  target.cells = HeightCells::Spanning(target.h_bottom_mm, target.h_top_mm, options.h_cells);
   const bool with_P = options.use_P_bottom && first.find("P_bottom_Pa");
   for (const Run& run : repeats) {
     if (options.use_P_bottom && (run.find("P_bottom_Pa") != nullptr) != with_P)
@@ -198,7 +133,7 @@ MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& o
   auto average = [&](auto curve) {
     std::vector<CellMeans> runs;
     for (const MeasuredRun& r : target.repeats) runs.push_back(curve(r));
-    return Average(runs);
+    return AcrossRepeats(runs).mean;
   };
   target.measured = average([](const MeasuredRun& r) { return r.Q; });
   if (with_P) {
@@ -227,39 +162,34 @@ MeasuredTarget MakeTarget(std::span<const Run> repeats, const ResidualOptions& o
     target.h_err_mm = h_err / n / std::sqrt(n);
   }
   // The replay may stop one cell below the window; allow it three times the measured duration.
-  target.stop.h_below_mm = target.h_bottom_mm - width;
+  target.stop.h_below_mm = target.h_bottom_mm - target.cells.width_mm;
   target.stop.max_time_s = 3 * duration_s + 1.0;
   target.sim_Q_err.assign(options.h_cells, 0.0);
   return target;
 }
 
 void SetReplayNoise(MeasuredTarget& target, const Run& replay) {
-  const std::size_t cells = target.h_cell_mm.size();
-  target.sim_Q_err = MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, cells).error;
+  target.sim_Q_err = MeansOverCells(replay, target.cells).error;
   if (target.measured_P_bottom) {
     if (!replay.find("P_bottom_Pa"))
       throw RunError(
           fmt::format("{}: the replay has no P_bottom_Pa to compare with the measured "
                       "bottom pressure",
                       replay.name));
-    target.sim_P_err = MeansOverCells(replay, target.h_bottom_mm, target.h_top_mm, cells,
-                                      "P_bottom_Pa", "P_bottom_err_Pa")
-                           .error;
+    target.sim_P_err = MeansOverCells(replay, target.cells, "P_bottom_Pa", "P_bottom_err_Pa").error;
   }
 }
 
 SimulatedCells SimulatedOverCells(const MeasuredTarget& target, const Run& simulated) {
-  const std::size_t cells = target.h_cell_mm.size();
-  const CellMeans q = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells);
+  const std::size_t cells = target.cells.count;
+  const CellMeans q = MeansOverCells(simulated, target.cells);
   SimulatedCells sim;
   sim.Q = q.mean;
-  for (std::size_t c = 0; c < cells; ++c) sim.dt.push_back(q.t_s[c] - q.t_s[0]);
+  for (std::size_t c = 0; c < cells; ++c) sim.dt.push_back(q.t_s[c] - q.t_s[cells - 1]);
   if (target.measured_P_bottom) {
     if (!simulated.find("P_bottom_Pa"))
       throw RunError(fmt::format("{}: the replay has no P_bottom_Pa", simulated.name));
-    sim.P = MeansOverCells(simulated, target.h_bottom_mm, target.h_top_mm, cells, "P_bottom_Pa",
-                           "P_bottom_err_Pa")
-                .mean;
+    sim.P = MeansOverCells(simulated, target.cells, "P_bottom_Pa", "P_bottom_err_Pa").mean;
   }
   return sim;
 }
@@ -267,7 +197,7 @@ SimulatedCells SimulatedOverCells(const MeasuredTarget& target, const Run& simul
 std::vector<double> WeightedResiduals(const MeasuredTarget& target, const CellMeans& measured_Q,
                                       const std::optional<CellMeans>& measured_P, double h_err_mm,
                                       const SimulatedCells& sim, const ResidualOptions& options) {
-  const std::size_t cells = target.h_cell_mm.size();
+  const std::size_t cells = target.cells.count;
   std::vector<double> r;
   r.reserve(target.residual_count(options));
   if (options.use_Q_of_h)
@@ -275,10 +205,11 @@ std::vector<double> WeightedResiduals(const MeasuredTarget& target, const CellMe
       r.push_back((sim.Q[c] - measured_Q.mean[c]) /
                   std::hypot(measured_Q.error[c], target.sim_Q_err[c]));
   if (options.use_h_of_t) {
-    // Time since the first cell; an error dh in h is dh / v in time, v = Q / (grains per mm).
+    // Time since the top cell, the first the discharge passes; an error dh in h is dh / v in
+    // time, v = Q / (grains per mm).
     const double grains_per_mm = target.condition.experiment.grains_per_mm();
     for (std::size_t c = 0; c < cells; ++c) {
-      const double dt_meas = measured_Q.t_s[c] - measured_Q.t_s[0];
+      const double dt_meas = measured_Q.t_s[c] - measured_Q.t_s[cells - 1];
       const double v_mm_s = measured_Q.mean[c] / grains_per_mm;
       r.push_back((sim.dt[c] - dt_meas) * v_mm_s / (std::sqrt(2.0) * h_err_mm));
     }

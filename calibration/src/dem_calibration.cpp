@@ -915,7 +915,7 @@ std::vector<CurveOffset> CurveOffsets(const std::vector<MeasuredTarget>& targets
   };
   for (std::size_t t = 0; t < targets.size(); ++t) {
     const MeasuredTarget& target = targets[t];
-    const std::size_t cells = target.h_cell_mm.size();
+    const std::size_t cells = target.cells.count;
     if (o.use_Q_of_h) add(t, 0, target.measured, target.sim_Q_err);
     offset += o.use_Q_of_h ? cells : 0;
     offset += o.use_h_of_t ? cells : 0;
@@ -962,14 +962,14 @@ std::array<RepeatSpread, kCurveKinds> MeasuredRepeatSpread(
 // weighted residuals r of the target's mean (where the replay at the answer failed).
 SimulatedCells SimulatedFromSurface(const MeasuredTarget& t, const std::vector<double>& r,
                                     const ResidualOptions& o) {
-  const std::size_t cells = t.h_cell_mm.size();
+  const std::size_t cells = t.cells.count;
   const double grains_per_mm = t.condition.experiment.grains_per_mm();
   SimulatedCells sim;
   std::size_t i = 0;
   for (std::size_t k = 0; k < cells && o.use_Q_of_h; ++k, ++i)
     sim.Q.push_back(t.measured.mean[k] + r[i] * std::hypot(t.measured.error[k], t.sim_Q_err[k]));
   for (std::size_t k = 0; k < cells && o.use_h_of_t; ++k, ++i)
-    sim.dt.push_back(t.measured.t_s[k] - t.measured.t_s[0] +
+    sim.dt.push_back(t.measured.t_s[k] - t.measured.t_s[cells - 1] +
                      r[i] * std::sqrt(2.0) * t.h_err_mm / (t.measured.mean[k] / grains_per_mm));
   for (std::size_t k = 0; k < cells && t.measured_P_bottom; ++k, ++i)
     sim.P.push_back(t.measured_P_bottom->mean[k] +
@@ -1064,11 +1064,11 @@ CalibrationResult Calibrate(const ReplayModel& model, std::span<const Run> measu
   }
   std::vector<double> noise;  // replay noise of each residual in weighted units (Q(h) part)
   for (const auto& t : targets) {
-    for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_Q_of_h; ++c)
+    for (std::size_t c = 0; c < t.cells.count && options.residuals.use_Q_of_h; ++c)
       noise.push_back(t.sim_Q_err[c] / std::hypot(t.measured.error[c], t.sim_Q_err[c]));
-    for (std::size_t c = 0; c < t.h_cell_mm.size() && options.residuals.use_h_of_t; ++c)
+    for (std::size_t c = 0; c < t.cells.count && options.residuals.use_h_of_t; ++c)
       noise.push_back(0.0);
-    for (std::size_t c = 0; c < t.h_cell_mm.size() && t.measured_P_bottom; ++c)
+    for (std::size_t c = 0; c < t.cells.count && t.measured_P_bottom; ++c)
       noise.push_back(t.sim_P_err[c] / std::hypot(t.measured_P_bottom->error[c], t.sim_P_err[c]));
   }
   const std::size_t m = noise.size();

@@ -7,6 +7,7 @@
 #include <ceres/ceres.h>
 #include <fmt/format.h>
 
+#include "silotwin/core/curves.hpp"
 #include "silotwin/core/error.hpp"
 
 namespace silotwin::calib {
@@ -172,8 +173,18 @@ BeverlooFit FitBeverloo(std::span<const BeverlooObservation> observations) {
 
 // ---- master curve ------------------------------------------------------------------------------
 
+bool CarriesDissipation(const Run& run) {
+  return run.find("W_D_star") ||
+         (run.find("W_D_W") && run.find("P_mean_Pa") && run.find("Q_per_s"));
+}
+
 std::vector<MasterCurvePoint> ObserveMasterCurve(const Run& run, const WindowOptions& window,
                                                  std::size_t bins) {
+  if (!CarriesDissipation(run))
+    throw InputError(
+        fmt::format("{}: the master curve needs a W_D_star column, or W_D_W, "
+                    "P_mean_Pa and Q_per_s to compute it",
+                    run.name));
   const Experiment e = RunExperiment(run);
   const std::size_t n = run.rows();
   std::vector<double> w_star(n);
@@ -183,11 +194,6 @@ std::vector<MasterCurvePoint> ObserveMasterCurve(const Run& run, const WindowOpt
     const Column* wd = run.find("W_D_W");
     const Column* p = run.find("P_mean_Pa");
     const Column* q = run.find("Q_per_s");
-    if (!wd || !p || !q)
-      throw InputError(
-          fmt::format("{}: the master curve needs a W_D_star column, or W_D_W, "
-                      "P_mean_Pa and Q_per_s to compute it",
-                      run.name));
     // W_D* = (rho_b/m) W_D / (P Q) (docs/physics.md, dissipated power).
     for (std::size_t i = 0; i < n; ++i)
       w_star[i] = e.number_density_per_m3() * wd->values[i] / (p->values[i] * q->values[i]);
@@ -201,22 +207,15 @@ std::vector<MasterCurvePoint> ObserveMasterCurve(const Run& run, const WindowOpt
   }
   if (!(h_max > h_min))
     throw InputError(fmt::format("{}: h_mm does not change over {}", run.name, w.describe()));
-  std::vector<double> sum_x(bins), sum_y(bins);
-  std::vector<std::size_t> count(bins);
-  for (std::size_t i = w.begin; i < w.end; ++i) {
-    if (!std::isfinite(w_star[i]) || !std::isfinite(h[i])) continue;
-    const auto b = std::min(bins - 1, static_cast<std::size_t>(static_cast<double>(bins) *
-                                                               (h[i] - h_min) / (h_max - h_min)));
-    sum_x[b] += 4 * h[i] / e.silo.diameter_mm;
-    sum_y[b] += w_star[i];
-    ++count[b];
-  }
+  // Each bin's point at the mean height of its samples: W_D* is linear in h, so the fitted
+  // constants carry no binning error however unevenly a bin is sampled.
+  const std::span<const double> rows_h = std::span(h).subspan(w.begin, w.size());
+  const CellMeans binned = MeansInCells(HeightCells::Spanning(h_min, h_max, bins), rows_h,
+                                        std::span(w_star).subspan(w.begin, w.size()));
   std::vector<MasterCurvePoint> points;
   for (std::size_t b = 0; b < bins; ++b)
-    if (count[b] > 0) {
-      const double c = static_cast<double>(count[b]);
-      points.push_back({run.name, sum_x[b] / c, sum_y[b] / c});
-    }
+    if (binned.samples[b] > 0)
+      points.push_back({run.name, 4 * binned.h_mm[b] / e.silo.diameter_mm, binned.mean[b]});
   if (points.empty())
     throw InputError(fmt::format("{}: no finite W_D* in {}", run.name, w.describe()));
   return points;

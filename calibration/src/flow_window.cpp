@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "silotwin/core/curves.hpp"
 #include "silotwin/core/error.hpp"
 
 namespace silotwin::calib {
@@ -14,17 +15,6 @@ std::string FlowWindow::describe() const {
   return fmt::format("t = {:.4g} .. {:.4g} s (rows {}..{}, {})", t_begin_s, t_end_s, begin,
                      end == 0 ? 0 : end - 1, user_chosen ? "user window" : "default window");
 }
-
-namespace {
-
-// The 90th percentile: a peak flow that one spike cannot set.
-double RobustPeak(std::vector<double> q) {
-  const auto nth = q.begin() + static_cast<std::ptrdiff_t>(0.9 * static_cast<double>(q.size() - 1));
-  std::nth_element(q.begin(), nth, q.end());
-  return *nth;
-}
-
-}  // namespace
 
 FlowWindow SelectFlowWindow(const Run& run, const WindowOptions& options) {
   const std::size_t rows = run.rows();
@@ -66,14 +56,11 @@ FlowWindow SelectFlowWindow(const Run& run, const WindowOptions& options) {
                       "{} s)",
                       run.name, t.front(), t.back()));
   } else {
-    const double peak = RobustPeak(q);
-    if (!(peak > 0))
+    const auto flowing = FindFlowingPart(run.at("h_mm").values, q);
+    if (!flowing)
       throw InputError(
           fmt::format("{}: Q_per_s is never positive: the run has no flowing part", run.name));
-    const double threshold = options.flowing_fraction * peak;
-    std::size_t first = 0, last = rows - 1;
-    while (first < rows && !(q[first] >= threshold)) ++first;
-    while (last > first && !(q[last] >= threshold)) --last;
+    const std::size_t first = flowing->first, last = flowing->last;
     const double cut = options.transient_fraction * (t[last] - t[first]);
     const double t0 = t[first] + cut, t1 = t[last] - cut;
     std::size_t i = first;

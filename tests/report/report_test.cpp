@@ -84,8 +84,8 @@ TEST_F(ReportTest, SimulationFivePercentFasterGivesFivePercentAndTheDischargeTim
   EXPECT_NEAR(c.measured_time_std_s, 0.0, 1e-9);  // identical repeats
   // The master curve of the simulation: W_D* = 0.45 (4 h/Ds + 2) exactly.
   ASSERT_TRUE(a.master_curve);
-  EXPECT_NEAR(a.master_curve->mu_0, 0.45, 1e-6);
-  EXPECT_NEAR(a.master_curve->alpha, 2.0, 1e-5);
+  EXPECT_NEAR(a.master_curve->mu_0.value, 0.45, 1e-6);
+  EXPECT_NEAR(a.master_curve->alpha.value, 2.0, 1e-5);
 }
 
 TEST_F(ReportTest, RepeatSpreadAndMasterCurveFromDissipatedPower) {
@@ -108,8 +108,8 @@ TEST_F(ReportTest, RepeatSpreadAndMasterCurveFromDissipatedPower) {
   EXPECT_DOUBLE_EQ(*in.simulated[0].friction, 0.6);
   const ReportAnalysis a = AnalyseReport(in);
   ASSERT_TRUE(a.master_curve);
-  EXPECT_NEAR(a.master_curve->mu_0, 0.52, 1e-6);
-  EXPECT_NEAR(a.master_curve->alpha, 1.3, 1e-5);
+  EXPECT_NEAR(a.master_curve->mu_0.value, 0.52, 1e-6);
+  EXPECT_NEAR(a.master_curve->alpha.value, 1.3, 1e-5);
   ASSERT_EQ(a.comparisons.size(), 1u);
   // The simulation sits on the mean of the repeats (0.98 and 1.02): it differs from it by the
   // binning effect alone (< 0.3 %, see above).

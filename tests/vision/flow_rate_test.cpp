@@ -71,7 +71,8 @@ TEST(AverageRepeats, MeanAndSpreadOnTheCommonGrid) {
   const auto& h = avg.at("h_mm").values;
   const auto& q = avg.at("Q_per_s").values;
   const auto& sd = avg.at("Q_std_per_s").values;
-  ASSERT_EQ(h.size(), 99u);  // 52..150 mm
+  // 1 mm cells over 52..150 mm; frames every 2 mm fill every other one, at the frames' own h.
+  ASSERT_EQ(h.size(), 50u);
   for (std::size_t i = 0; i < h.size(); ++i) {
     const double base = 1000 + 5 * (150 - h[i]) / 2;
     EXPECT_NEAR(q[i], base, 1e-9);

@@ -5,15 +5,16 @@
 # its executable (<build>/bin/silotwin).
 add_library(silotwin_report
   src/analysis.cpp
+  src/charts.cpp
   src/curves.cpp
+  src/figures.cpp
   src/html.cpp
   src/inputs.cpp
-  src/master_curve.cpp
   src/sha256.cpp)
 target_include_directories(silotwin_report PUBLIC include)
 target_link_libraries(silotwin_report
-  PUBLIC silotwin_core nlohmann_json::nlohmann_json
-  PRIVATE silotwin_flags Ceres::ceres OpenSSL::Crypto fmt::fmt)
+  PUBLIC silotwin_core silotwin_calibration nlohmann_json::nlohmann_json
+  PRIVATE silotwin_flags OpenSSL::Crypto fmt::fmt)
 
 set(SILOTWIN_PLOTLY_SOURCE
     ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/plotly.js-basic-dist-min/plotly-basic.min.js)

@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
 
+#include "silotwin/core/curves.hpp"
 #include "silotwin/core/error.hpp"
 
 namespace silotwin::vision {
@@ -202,59 +203,64 @@ Run AverageRepeats(const std::vector<Run>& repeats, double h_step_mm, const std:
     throw InputError(
         fmt::format("average: {} run(s); averaging needs at least 2 repeats", repeats.size()));
   if (!(h_step_mm > 0)) throw InputError("average: the h grid step must be positive");
+  // Each repeat's flowing part (core/curves.hpp), over the frames it tracked well.
   struct Curve {
-    std::vector<double> h, q;  // steady frames, sorted by increasing h
+    std::vector<double> h, q;
   };
   std::vector<Curve> curves;
-  double lo = -std::numeric_limits<double>::infinity(),
-         hi = std::numeric_limits<double>::infinity();
+  HeightSpan common{-std::numeric_limits<double>::infinity(),
+                    std::numeric_limits<double>::infinity()};
   for (const Run& r : repeats) {
     const auto& hs = r.at("h_mm").values;
-    const auto& qs = r.at("Q_per_s").values;
     const auto& fl = r.at("flags").values;
-    Curve c;
-    std::vector<std::pair<double, double>> pts;
+    Curve c{hs, r.at("Q_per_s").values};
     for (std::size_t i = 0; i < hs.size(); ++i)
-      if (fl[i] == 0 && std::isfinite(hs[i]) && std::isfinite(qs[i]))
-        pts.emplace_back(hs[i], qs[i]);
-    if (pts.size() < 2)
-      throw InputError(fmt::format("average: run '{}' has no steady flow to average", r.name));
-    std::sort(pts.begin(), pts.end());
-    for (auto [hh, qq] : pts) c.h.push_back(hh), c.q.push_back(qq);
-    lo = std::max(lo, c.h.front());
-    hi = std::min(hi, c.h.back());
+      if (static_cast<int>(fl[i]) & (kNotTracked | kLowQuality)) c.h[i] = kNaN;
+    const auto part = FindFlowingPart(c.h, c.q);
+    if (!part)
+      throw InputError(fmt::format("average: run '{}' has no flowing part to average", r.name));
+    c.h.assign(c.h.begin() + static_cast<long>(part->first),
+               c.h.begin() + static_cast<long>(part->last) + 1);
+    c.q.assign(c.q.begin() + static_cast<long>(part->first),
+               c.q.begin() + static_cast<long>(part->last) + 1);
+    common.h_bottom_mm = std::max(common.h_bottom_mm, part->span.h_bottom_mm);
+    common.h_top_mm = std::min(common.h_top_mm, part->span.h_top_mm);
     curves.push_back(std::move(c));
   }
-  if (!(hi > lo)) throw InputError("average: the repeats' steady-flow h ranges do not overlap");
-  std::vector<double> grid, mean, stdev, sem, count;
-  for (double g = std::ceil(lo / h_step_mm) * h_step_mm; g <= hi; g += h_step_mm) {
-    double s = 0, s2 = 0;
-    for (const Curve& c : curves) {
-      const auto it = std::lower_bound(c.h.begin(), c.h.end(), g);
-      const std::size_t j =
-          std::clamp<std::size_t>(static_cast<std::size_t>(it - c.h.begin()), 1, c.h.size() - 1);
-      const double w = (g - c.h[j - 1]) / std::max(1e-12, c.h[j] - c.h[j - 1]);
-      const double v = c.q[j - 1] + std::clamp(w, 0.0, 1.0) * (c.q[j] - c.q[j - 1]);
-      s += v, s2 += v * v;
-    }
-    const double k = static_cast<double>(curves.size());
-    const double m = s / k;
-    const double var = std::max(0.0, (s2 - k * m * m) / (k - 1));
-    grid.push_back(g), mean.push_back(m), stdev.push_back(std::sqrt(var));
-    sem.push_back(std::sqrt(var / k)), count.push_back(k);
+  // Cells of h_step, edges on its multiples, inside the height every repeat's flowing part covers.
+  const double bottom = std::ceil(common.h_bottom_mm / h_step_mm) * h_step_mm;
+  const double top = std::floor(common.h_top_mm / h_step_mm) * h_step_mm;
+  const auto count =
+      static_cast<std::size_t>(std::max(0.0, std::round((top - bottom) / h_step_mm)));
+  if (count == 0)
+    throw InputError(
+        fmt::format("average: the repeats' flowing parts share no {:g} mm cell of h", h_step_mm));
+  const HeightCells cells = HeightCells::Spanning(bottom, top, count);
+  std::vector<CellMeans> per_repeat;
+  for (const Curve& c : curves) per_repeat.push_back(MeansInCells(cells, c.h, c.q));
+  const RepeatAverage average = AcrossRepeats(per_repeat);
+  std::vector<double> h, mean, stdev, sem, n;
+  for (std::size_t i = 0; i < cells.count; ++i) {
+    if (average.repeats[i] != static_cast<int>(repeats.size())) continue;  // a repeat has no frame
+    const double k = static_cast<double>(average.repeats[i]);
+    h.push_back(average.mean.h_mm[i]), mean.push_back(average.mean.mean[i]);
+    stdev.push_back(average.spread[i]), sem.push_back(average.spread[i] / std::sqrt(k));
+    n.push_back(k);
   }
   Run avg;
   avg.name = name;
   avg.kind = "average";
-  avg.add("h_mm", grid, "column height, common grid over the range every repeat covers");
-  avg.add("Q_per_s", mean, "mean flow rate of the repeats at this height");
+  avg.add("h_mm", h, "column height: the mean of the repeats' frames in the cell");
+  avg.add("Q_per_s", mean, "mean flow rate of the repeats in the cell");
   avg.add("Q_std_per_s", stdev, "sample standard deviation across repeats");
   avg.add("Q_sem_per_s", sem, "standard error of the mean");
-  avg.add("n_repeats", count, "repeats averaged", "1");
+  avg.add("n_repeats", n, "repeats averaged", "1");
   std::string names;
   for (const Run& r : repeats) names += (names.empty() ? "" : ", ") + r.name;
   avg.info["repeats"] = names;
-  avg.info["method"] = "Q(h) of each repeat's steady frames (flags 0), linear in h, on the grid";
+  avg.info["method"] =
+      "each repeat's flowing part (tracked frames) as the mean Q of its frames in cells of h_step; "
+      "the cells every repeat has frames in";
   avg.numbers["h_step_mm"] = h_step_mm;
   if (!repeats.front().files.empty()) avg.files = repeats.front().files;
   return avg;

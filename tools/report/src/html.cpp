@@ -165,9 +165,10 @@ void Summary(Page& p, const ReportInputs& in, const ReportAnalysis& a) {
   if (a.master_curve) {
     const auto& m = *a.master_curve;
     p.tag("p", fmt::format("Dissipation master curve W_D* = μ0 (4 h/Ds + α): μ0 = {:.4g} ± {:.2g}, "
-                           "α = {:.4g} ± {:.2g} (correlation {:.2f}; RMS residual {:.3g}; {}).",
-                           m.mu_0, m.mu_0_std, m.alpha, m.alpha_std, m.correlation, m.rms,
-                           a.master_curve_runs));
+                           "α = {:.4g} ± {:.2g} (correlation {:.2f}; robust scatter of the points "
+                           "{:.3g}, {} beyond the Huber threshold; {}).",
+                           m.mu_0.value, m.mu_0.std_error, m.alpha.value, m.alpha.std_error,
+                           m.correlation, m.residual_scale, m.downweighted, a.master_curve_runs));
   }
 }
 

@@ -1,14 +1,12 @@
 // Residuals that compare a simulated run with a measured one like with like.
 //
 // Q(h): the window (flow_window.hpp) of the measured run fixes a range of column height
-// [h_bottom, h_top]; it is cut into `h_cells` equal cells, and in each cell the measured and the
-// simulated Q are the means of their samples whose h falls in it. The cell's error is the standard
-// error of the measured mean: the per-sample error (the run's Q_err_per_s column, e.g. the repeat
-// spread of an averaged run, else the scatter of the samples about their cell mean) divided by the
-// square root of the effective number of samples, n (1 - rho) / (1 + rho), with rho the lag-one
-// autocorrelation of that scatter (neighbouring samples of a sliding-window Q are not independent).
-// The simulated mean has the same kind of noise; its error, taken once from the start point's
-// replay (so that the weights do not move with the parameters), is added in quadrature.
+// [h_bottom, h_top]; it is cut into `h_cells` equal cells, bottom to top, and in each cell the
+// measured and the simulated Q are the means of their samples whose h falls in it, with the
+// standard error of that mean (core/curves.hpp: the run's Q_err_per_s column where it has one,
+// else the samples' scatter, over the effective number of samples). The simulated mean has the
+// same kind of noise; its error, taken once from the start point's replay (so that the weights do
+// not move with the parameters), is added in quadrature.
 //
 // h(t) (optional): the time each run takes to fall from h_top to h at the same cell heights,
 // weighted by the error of h (h_err_mm column, else one camera pixel) over the local descent speed.
@@ -34,6 +32,7 @@
 
 #include "silotwin/calibration/flow_window.hpp"
 #include "silotwin/calibration/replay_model.hpp"
+#include "silotwin/core/curves.hpp"
 #include "silotwin/core/timeseries.hpp"
 
 namespace silotwin::calib {
@@ -44,14 +43,6 @@ struct ResidualOptions {
   bool use_Q_of_h = true;
   bool use_h_of_t = false;
   bool use_P_bottom = true;  // where the measured run has P_bottom_Pa
-};
-
-// The mean of a column (Q_per_s unless told) in each h cell and its standard error.
-struct CellMeans {
-  std::vector<double> mean;
-  std::vector<double> error;
-  std::vector<double> t_s;  // mean time in the cell, for h(t)
-  std::vector<std::size_t> samples;
 };
 
 // One measured run's own cell means on its target's grid.
@@ -67,7 +58,7 @@ struct MeasuredTarget {
   std::string run;  // the runs' names, "a + b" for repeats
   ReplayCondition condition;
   double h_top_mm = 0, h_bottom_mm = 0;
-  std::vector<double> h_cell_mm;  // cell centres, top to bottom
+  HeightCells cells;  // Spanning [h_bottom, h_top]
   std::vector<MeasuredRun> repeats;
   CellMeans measured;  // Q, the repeats' mean
   std::optional<CellMeans> measured_P_bottom;
@@ -78,9 +69,13 @@ struct MeasuredTarget {
   std::size_t residual_count(const ResidualOptions& o) const;
 };
 
-// Cells means of a run's `column` over [h_bottom, h_top] with `cells` cells, each sample's error
-// from `error_column` where the run has it; RunError naming the run if a cell holds no sample (the
-// run does not cover the window). Needs t_s, h_mm and the column.
+// The cell means of a run's `column` (core/curves.hpp), each sample's error from `error_column`
+// where the run has it; RunError naming the run if a cell holds no sample (the run does not cover
+// the window). Needs t_s, h_mm and the column.
+CellMeans MeansOverCells(const Run& run, const HeightCells& cells,
+                         const std::string& column = "Q_per_s",
+                         const std::string& error_column = "Q_err_per_s");
+// The same over `cells` equal cells spanning [h_bottom, h_top].
 CellMeans MeansOverCells(const Run& run, double h_bottom_mm, double h_top_mm, std::size_t cells,
                          const std::string& column = "Q_per_s",
                          const std::string& error_column = "Q_err_per_s");
@@ -99,8 +94,8 @@ inline MeasuredTarget MakeTarget(const Run& measured, const ResidualOptions& opt
   return MakeTarget(std::span<const Run>(&measured, 1), options);
 }
 
-// What a simulation gives in the target's cells: Q, the time since the first cell, P_bottom (where
-// the target has it).
+// What a simulation gives in the target's cells: Q, the time since the top cell (the first the
+// discharge passes), P_bottom (where the target has it).
 struct SimulatedCells {
   std::vector<double> Q, dt, P;
 };

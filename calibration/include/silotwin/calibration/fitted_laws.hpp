@@ -10,11 +10,15 @@
 //   reported beside it).
 //
 // Master curve: W_D* = mu_0 (4 h / Ds + alpha), W_D* = (rho_b/m) W_D / (P Q). Each run's samples in
-//   its flowing window are averaged in `bins` bins of h; every bin is one observation of equal
-//   weight. The points near the ends of a discharge (P, Q -> 0) produce spikes, so the fit uses a
-//   Huber loss at 1.345 robust standard deviations (95 % efficiency for Gaussian scatter), the
-//   scale taken from the median absolute deviation of a first linear fit; the covariance is scaled
-//   by the robust residual variance, since the scatter of simulated W_D* has no stated error.
+//   its flowing window are averaged in `bins` equal cells of h (core/curves.hpp), each at the mean
+//   height of its samples; every cell is one observation of equal weight. The points near the
+//   ends of a discharge (P, Q -> 0) produce spikes, so the fit uses a Huber loss at 1.345 robust
+//   standard deviations (95 % efficiency for Gaussian scatter), the scale taken from the median
+//   absolute deviation of a first linear fit; the covariance is scaled by the robust residual
+//   variance, since the scatter of simulated W_D* has no stated error. This is silotwin's one
+//   master-curve fit: `silotwin fit mastercurve` and the report both use it, so they agree on the
+//   same runs. Plain least squares would let one spiked cell move mu_0 by its whole excess; the
+//   Huber loss costs 5 % of the efficiency on clean points and bounds what a spike can do.
 #pragma once
 
 #include <span>
@@ -74,6 +78,9 @@ struct MasterCurvePoint {
   double W_D_star = 0;
 };
 
+// Whether a run gives W_D*: a W_D_star column, or W_D_W, P_mean_Pa and Q_per_s to compute it from.
+bool CarriesDissipation(const Run& run);
+
 // The binned points of one run: W_D_star if the run has that column, else computed from W_D_W,
 // P_mean_Pa and Q_per_s; h from h_mm; Ds and rho_b/m from its experiment. InputError naming the
 // missing columns, or if no bin holds a finite point.
@@ -86,6 +93,8 @@ struct MasterCurveFit {
   double residual_scale = 0;  // robust sd of the points about the curve
   std::size_t points = 0;
   std::size_t downweighted = 0;  // points beyond the Huber threshold
+
+  double operator()(double x_4h_over_Ds) const { return mu_0.value * (x_4h_over_Ds + alpha.value); }
 };
 
 // InputError for fewer than 3 points or points that span no range of h.

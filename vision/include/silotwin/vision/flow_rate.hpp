@@ -58,10 +58,14 @@ struct DischargePhases {
 DischargePhases DetectPhases(const std::vector<double>& t_s, const std::vector<double>& h_mm,
                              const FlowEstimate& flow, double h_noise_mm);
 
-// Average of repeated measurement runs (columns h_mm, Q_per_s, flags) as Q against h on a common
-// grid of step h_step_mm, over the h range that every repeat covers with steady flow (flags 0).
-// Returns a run of kind "average" with columns h_mm, Q_per_s (mean), Q_std_per_s (sample standard
-// deviation across repeats), Q_sem_per_s (standard error of the mean) and n_repeats.
+// Average of repeated measurement runs (columns h_mm, Q_per_s, flags) as Q against h, by the
+// project's rules for curves along h (core/curves.hpp): each repeat's flowing part, over the
+// frames it tracked (flags without "not tracked" and "low quality"), as the mean Q of its frames in
+// cells of h_step_mm (edges on multiples of it) inside the height every repeat's part covers; a
+// cell is kept where every repeat has a frame in it (a step finer than the frames' spacing in h
+// leaves cells out). Returns a run of kind "average" with columns h_mm (the mean height of those
+// frames), Q_per_s (mean), Q_std_per_s (sample standard deviation across repeats), Q_sem_per_s
+// (standard error of the mean) and n_repeats.
 Run AverageRepeats(const std::vector<Run>& repeats, double h_step_mm, const std::string& name);
 
 }  // namespace silotwin::vision

@@ -1,10 +1,11 @@
 // The HTML report: experiment and simulation side by side, in one self-contained page.
 //
-// AnalyseReport turns checked inputs into numbers and charts: every curve reduced onto shared
-// height bins (curves.hpp), measured repeats as mean and spread, each simulation compared with its
+// AnalyseReport turns checked inputs into numbers and charts: every curve put on shared height
+// bins (core/curves.hpp), measured repeats as mean and spread, each simulation compared with its
 // measured condition over the flowing part (RMS and maximum relative difference of Q, discharge
-// time), the dissipation master curve fitted over the simulations, and the calibration's
-// parameters and history. A chart that the inputs cannot give is kept with a note saying why.
+// time), the dissipation master curve fitted over the simulations as `silotwin fit mastercurve`
+// fits it, and the calibration's parameters and history; one function per figure
+// (report/src/figures.hpp). A chart that the inputs cannot give is kept with a note saying why.
 // RenderReportHtml writes the page with the plotting library (plotly.js) inlined, so it opens
 // offline; each chart saves as SVG from its toolbar.
 #pragma once
@@ -16,9 +17,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "silotwin/calibration/fitted_laws.hpp"
 #include "silotwin/report/curves.hpp"
 #include "silotwin/report/inputs.hpp"
-#include "silotwin/report/master_curve.hpp"
 
 namespace silotwin::report {
 
@@ -39,7 +40,7 @@ struct Figure {
 struct Comparison {
   std::string simulated;  // run label
   std::string measured;   // condition label
-  FlowingSpan span;       // the compared bins (inside the common flowing part): figures below
+  HeightSpan span;        // the compared bins (inside the common flowing part): figures below
                           // are taken over it
   FlowComparison flow;
   // Time to discharge from span.h_top_mm to span.h_bottom_mm: mean and sample std over the
@@ -51,9 +52,11 @@ struct Comparison {
 };
 
 struct ReportAnalysis {
-  HeightBins bins;
+  HeightCells bins;
   std::vector<Comparison> comparisons;
-  std::optional<MasterCurveFit> master_curve;
+  // The master curve over the simulations with grain friction 0.4 or more, fitted as `silotwin fit
+  // mastercurve` fits it (calibration/fitted_laws.hpp), so the two agree on the same runs.
+  std::optional<calib::MasterCurveFit> master_curve;
   std::string master_curve_runs;  // which runs went into the fit, or why there is none
   std::vector<Figure> figures;
   std::vector<std::string> warnings;  // shown at the top of the page
