@@ -1,11 +1,17 @@
 # silotwin_calibration: the fitted laws (Beverloo, dissipation master curve) and the DEM calibration
 # driven by Ceres over a ReplayModel.
 add_library(silotwin_calibration
+  src/ceres_search.cpp
+  src/curve_modes.cpp
   src/curve_residuals.cpp
   src/dem_calibration.cpp
   src/evaluation_cache.cpp
+  src/evaluator.cpp
   src/fitted_laws.cpp
-  src/flow_window.cpp)
+  src/flow_window.cpp
+  src/parameter_errors.cpp
+  src/parameters.cpp
+  src/response_surface.cpp)
 target_include_directories(silotwin_calibration PUBLIC include)
 target_link_libraries(silotwin_calibration
   PUBLIC silotwin_core silotwin_flags
@@ -13,8 +19,9 @@ target_link_libraries(silotwin_calibration
 # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
 # small dense eigen-solver is inlined with -march=native; it is not in our code.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  set_source_files_properties(src/dem_calibration.cpp PROPERTIES COMPILE_OPTIONS
-                              "-Wno-maybe-uninitialized")
+  set_source_files_properties(src/dem_calibration.cpp src/parameter_errors.cpp
+                              src/response_surface.cpp src/ceres_search.cpp src/curve_modes.cpp
+                              PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")
 endif()
 
 # The ReplayModel over the real silo twin, kept apart so that the calibration itself does not

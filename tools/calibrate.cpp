@@ -72,12 +72,12 @@ int RunCalibrate(const CalibrateArgs& a) {
   if (walls_follow)
     spdlog::info("{} gives no wall_friction: the fitted friction is the walls' too", a.scene);
   CalibrationResult result = calib::Calibrate(model, measured, options);
-  if (walls_follow) result.info["wall_friction"] = "the fitted friction (the scene gives none)";
+  if (walls_follow) result.provenance.wall_friction = "the fitted friction (the scene gives none)";
   const Provenance p = Provenance::Current();
-  result.info["tool_version"] = p.tool_version;
-  result.info["command_line"] = p.command_line;
-  result.info["created_utc"] = p.created_utc;
-  result.info["scene_file"] = a.scene;
+  result.provenance.tool_version = p.tool_version;
+  result.provenance.command_line = p.command_line;
+  result.provenance.created_utc = p.created_utc;
+  result.provenance.scene_file = a.scene;
   result.files["scene.toml"] = scene.source_text;
   result.files["experiment.toml"] = scene.experiment.source_text;
   WriteCalibration(a.output, result);

@@ -31,8 +31,8 @@ void BM_CalibrateFrictionAndStiffness(benchmark::State& state) {
     CalibrationOptions options;
     options.parameters = ParseParameters("friction,young", "", model);
     const CalibrationResult r = Calibrate(model, measured, options);
-    replays += r.numbers.at("replays_run");
-    evaluations += r.numbers.at("evaluations");
+    replays += static_cast<double>(r.diagnostics.replays_run);
+    evaluations += static_cast<double>(r.diagnostics.evaluations);
     const double error = r.parameters[0].value - 0.5;
     error_sq += error * error;
     std_error += r.parameters[0].std_error;

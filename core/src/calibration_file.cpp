@@ -1,11 +1,56 @@
 #include "silotwin/core/calibration_file.hpp"
 
+#include <cmath>
+#include <type_traits>
+
 #include <fmt/format.h>
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/hdf5.hpp"
 
 namespace silotwin {
+
+namespace {
+
+// The per-parameter numbers of the search, by their attribute names.
+template <class Parameter, class F>
+void ForEachSearchNumber(Parameter& p, F&& f) {
+  f("derivative_step", p.derivative_step);
+  f("derivative_signal_to_noise", p.derivative_signal_to_noise);
+  f("surface_box", p.surface_box);
+}
+
+}  // namespace
+
+std::string DescribeSearch(const CalibrationDiagnostics& d) {
+  std::string out;
+  auto add = [&](const std::string& part) { out += (out.empty() ? "" : "; ") + part; };
+  if (std::isfinite(d.final_cost))
+    add(std::isfinite(d.start_cost)
+            ? fmt::format("cost {:.4g} (start {:.4g})", d.final_cost, d.start_cost)
+            : fmt::format("cost {:.4g}", d.final_cost));
+  if (d.evaluations > 0) {
+    std::string effort = fmt::format("{} evaluations", d.evaluations);
+    if (d.replays_run > 0)
+      effort += std::isfinite(d.mean_replay_wall_s)
+                    ? fmt::format(", {} replays run ({:.3g} s each on average)", d.replays_run,
+                                  d.mean_replay_wall_s)
+                    : fmt::format(", {} replays run", d.replays_run);
+    if (d.replays_from_cache_file > 0)
+      effort += fmt::format(", {} from the cache file", d.replays_from_cache_file);
+    effort += fmt::format(", {} failed", d.failed_evaluations);
+    add(effort);
+  }
+  if (d.ceres_iterations > 0) add(fmt::format("{} Ceres iterations", d.ceres_iterations));
+  if (d.surface_points > 0)
+    add(fmt::format("response surface over {} replays ({} designs{})", d.surface_points,
+                    d.surface_designs,
+                    std::isfinite(d.replay_share_of_variance)
+                        ? fmt::format("; the replays' noise {:.0f} % of the largest variance",
+                                      100 * d.replay_share_of_variance)
+                        : std::string()));
+  return out;
+}
 
 void WriteCalibration(const std::filesystem::path& file, const CalibrationResult& r) {
   const std::size_t n = r.parameters.size();
@@ -17,8 +62,20 @@ void WriteCalibration(const std::filesystem::path& file, const CalibrationResult
   const h5::Group root = h5file.root();
   root.set_attr("silotwin_format", "calibration");
   root.set_attr("format_version", 1.0);
-  for (const auto& [k, v] : r.info) root.set_attr(k, v);
-  for (const auto& [k, v] : r.numbers) root.set_attr(k, v);
+  // What was not computed is left out (NaN, an empty text), so a reader sees it as absent.
+  auto write = [](const h5::Group& g) {
+    return [&g](const std::string& key, const auto& value) {
+      using T = std::decay_t<decltype(value)>;
+      if constexpr (std::is_same_v<T, std::string>) {
+        if (!value.empty()) g.set_attr(key, value);
+      } else if constexpr (std::is_same_v<T, double>) {
+        if (!std::isnan(value)) g.set_attr(key, value);
+      } else {
+        g.set_attr(key, static_cast<double>(value));
+      }
+    };
+  };
+  ForEachField(r, write(root));
 
   const h5::Group params = root.create_group("parameters");
   std::string order;
@@ -32,6 +89,7 @@ void WriteCalibration(const std::filesystem::path& file, const CalibrationResult
     g.set_attr("upper", p.upper);
     g.set_attr("identifiable", p.identifiable ? 1.0 : 0.0);
     g.set_attr("note", p.note);
+    ForEachSearchNumber(p, write(g));
     order += (order.empty() ? "" : ",") + p.name;
   }
   root.set_attr("parameter_order", order);
@@ -59,6 +117,25 @@ void WriteCalibration(const std::filesystem::path& file, const CalibrationResult
   h5file.commit();
 }
 
+namespace {
+
+// Reads the fields `ForEachField` lists from a group's attributes; an absent one keeps its default.
+auto ReadInto(const h5::Group& g) {
+  return [&g](const std::string& key, auto& value) {
+    using T = std::decay_t<decltype(value)>;
+    if constexpr (std::is_same_v<T, std::string>) {
+      if (auto v = g.string_attr(key)) value = *v;
+    } else if (auto v = g.double_attr(key)) {
+      if constexpr (std::is_same_v<T, bool>)
+        value = *v != 0;
+      else
+        value = static_cast<T>(*v);
+    }
+  };
+}
+
+}  // namespace
+
 CalibrationResult ReadCalibration(const std::filesystem::path& file) {
   auto h5file = h5::H5File::Open(file);
   const h5::Group root = h5file.root();
@@ -70,11 +147,7 @@ CalibrationResult ReadCalibration(const std::filesystem::path& file) {
                     file.string()));
   CalibrationResult r;
   try {
-    r.info = root.string_attrs();
-    r.numbers = root.double_attrs();
-    r.info.erase("silotwin_format");
-    r.info.erase("parameter_order");
-    r.numbers.erase("format_version");
+    ForEachField(r, ReadInto(root));
     const h5::Group params = root.open_group("parameters");
     for (const auto& name : params.children()) {
       const h5::Group g = params.open_group(name);
@@ -88,6 +161,7 @@ CalibrationResult ReadCalibration(const std::filesystem::path& file) {
       p.upper = g.double_attr("upper").value_or(0);
       p.identifiable = g.double_attr("identifiable").value_or(1) != 0;
       p.note = g.string_attr("note").value_or("");
+      ForEachSearchNumber(p, ReadInto(g));
       r.parameters.push_back(p);
     }
     std::size_t rows = 0, cols = 0;

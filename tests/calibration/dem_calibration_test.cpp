@@ -196,14 +196,14 @@ TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
     EXPECT_LT(res.rms, 2.0) << res.run;
     EXPECT_EQ(res.n_points, 20.0);
   }
-  EXPECT_LT(r.numbers.at("final_cost"), 0.1 * r.numbers.at("start_cost"));
-  EXPECT_GE(r.numbers.at("derivative_signal_to_noise_friction"), 3.0);
+  EXPECT_LT(r.diagnostics.final_cost, 0.1 * r.diagnostics.start_cost);
+  EXPECT_GE(Param(r, "friction").derivative_signal_to_noise, 3.0);
   const std::string& scene = r.files.at("calibrated_scene.toml");
   const auto at = scene.find("friction = ");
   ASSERT_NE(at, std::string::npos) << scene;
   EXPECT_NEAR(std::stod(scene.substr(at + 11)), mu.value, 1e-5 * mu.value) << scene;
   // The history has every evaluation, and the result survives the CALIB.h5 round trip.
-  EXPECT_EQ(static_cast<double>(r.history.rows()), r.numbers.at("evaluations"));
+  EXPECT_EQ(r.history.rows(), r.diagnostics.evaluations);
   WriteCalibration(dir_ / "CALIB.h5", r);
   const CalibrationResult back = ReadCalibration(dir_ / "CALIB.h5");
   EXPECT_EQ(Param(back, "friction").value, mu.value);
@@ -218,7 +218,7 @@ TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
   const CalibrationResult r2 = Calibrate(again, runs, options);
   EXPECT_EQ(again.calls(), 0);
   EXPECT_EQ(Param(r2, "friction").value, mu.value);
-  EXPECT_GT(r2.numbers.at("replays_from_cache_file"), 0.0);
+  EXPECT_GT(r2.diagnostics.replays_from_cache_file, 0u);
 }
 
 TEST(DemCalibration, UnforcedRunsLeaveFrictionUnidentified) {
@@ -239,7 +239,7 @@ TEST(DemCalibration, NoisyReplaysGetLargerDerivativeSteps) {
   options.max_iterations = 3;
   const auto runs = ForcedRuns();
   const CalibrationResult r = Calibrate(model, runs, options);
-  EXPECT_GT(r.numbers.at("derivative_step_friction"), 0.05);
+  EXPECT_GT(Param(r, "friction").derivative_step, 0.05);
 }
 
 TEST(DemCalibration, FailingReplaysAreRecordedAndSurvived) {
@@ -247,7 +247,7 @@ TEST(DemCalibration, FailingReplaysAreRecordedAndSurvived) {
   model.fails = [](double, int call) { return call % 5 == 0; };  // every fifth replay fails
   const auto runs = ForcedRuns();
   const CalibrationResult r = Calibrate(model, runs, Options(model));
-  EXPECT_GT(r.numbers.at("failed_evaluations"), 0.0);
+  EXPECT_GT(r.diagnostics.failed_evaluations, 0u);
   const auto& failed = r.history.at("failed").values;
   EXPECT_GT(std::accumulate(failed.begin(), failed.end(), 0.0), 0.0);
   EXPECT_LT(std::abs(Param(r, "friction").value - kTrueFriction), 0.1);
@@ -315,7 +315,7 @@ namespace {
 // conditional on the stiffness the pulls had rms 1.7 (Release) to 2.0 (ASan build, other noise
 // realisations: the toy seeds its noise with the printed parameter values, which the last bits of
 // the search change); with the stiffness spread over its bounds 0.49; with the spread the data
-// allow (dem_calibration.cpp) 1.06-1.32 (mean +0.52) while the polish's surface was fitted to a
+// allow (parameter_errors.cpp) 1.06-1.32 (mean +0.52) while the polish's surface was fitted to a
 // stencil's few replays. Fitted to composite designs (more replays, their noise averaged), the
 // bias went and the pulls have rms 0.55-0.60 (mean -0.1): the friction found moves less than the
 // error allows, since the polish does not step along the undetermined stiffness (1 sigma 2-4
@@ -350,7 +350,7 @@ TEST(DemCalibration, FrictionErrorIsHonestOverNoiseRealisations) {
 // replay. Here 3 % per curve on top of the 2 % sample noise, two repeats at each of two loads
 // (averaged, one replay per load and point: pulls rms 0.93, median error 0.011; with a replay per
 // repeat, twice the replays, rms 0.76). Without the curves' common mode in the error
-// (dem_calibration.cpp, CurveOffset) the cells were taken as independent: here the pulls had rms
+// (curve_modes.hpp, CurveOffset) the cells were taken as independent: here the pulls had rms
 // 19 (median error 0.002 against 0.035 with it), and on the real twin the friction came out
 // 0.450 +- 0.005 for a truth of 0.5. With it, and the polish's plain least squares: rms 1.03, 2 of
 // 30 reported as not determined. With generalised least squares (the common mode in the weights
@@ -382,7 +382,7 @@ TEST(DemCalibration, FrictionErrorIsHonestWhenAPackingShiftsAWholeCurve) {
     errors.push_back(mu.std_error);
     EXPECT_LT(std::abs(pulls.back()), 4.0) << "salt " << salt;
     // The curves' offsets the calibration estimated: the measured ones at least the replays'.
-    EXPECT_GE(r.numbers.at("curve_offset_Q_measured"), r.numbers.at("curve_offset_Q_replay"));
+    EXPECT_GE(r.diagnostics.Q.measured.offset, r.diagnostics.Q.replay.offset);
   }
   double ss = 0, sum = 0;
   for (double p : pulls) {
@@ -418,7 +418,7 @@ TEST(DemCalibration, RepeatsOfALoadAreReplayedOnceAndReportedPerRun) {
   ToyReplay model = StartModel();
   model.curve_noise = kCurveNoise;
   const CalibrationResult r = Calibrate(model, runs, Options(model));
-  EXPECT_LE(model.calls(), 2 * r.numbers.at("evaluations"));
+  EXPECT_LE(model.calls(), 2 * r.diagnostics.evaluations);
   ASSERT_EQ(r.residuals.size(), runs.size());
   for (std::size_t i = 0; i < runs.size(); ++i) {
     EXPECT_EQ(r.residuals[i].run, runs[i].name);
@@ -465,7 +465,7 @@ TEST(DemCalibration, CellErrorsTooSmallForSlowNoiseAreScaledFromTheReplays) {
     const auto& mu = Param(r, "friction");
     ASSERT_TRUE(mu.identifiable) << "salt " << salt << ": " << mu.note;
     pulls.push_back((mu.value - kTrueFriction) / mu.std_error);
-    scales.push_back(r.numbers.at("cell_noise_scale_Q"));
+    scales.push_back(r.diagnostics.Q.cell_noise_scale);
     EXPECT_LT(std::abs(pulls.back()), 4.0) << "salt " << salt;
   }
   double ss = 0;

@@ -101,9 +101,8 @@ TEST(TwinTruth, CalibrationRecoversTheFrictionOfForcedRunsAtTwoOverweights) {
   }
   // Failed evaluations (a replay the watchdog stops, a column that jams above the window at a
   // stencil point) are allowed: the calibration records them and rejects the step.
-  std::cout << "replays " << r.numbers.at("replays_run") << " ("
-            << r.numbers.at("failed_evaluations") << " evaluations failed), "
-            << r.numbers.at("mean_replay_wall_s") << " s wall each\n";
+  std::cout << "replays " << r.diagnostics.replays_run << " (" << r.diagnostics.failed_evaluations
+            << " evaluations failed), " << r.diagnostics.mean_replay_wall_s << " s wall each\n";
   if (!HasFailure()) fs::remove_all(dir);
 }
 

@@ -183,9 +183,9 @@ CalibrationResult SampleCalibration() {
   c.history.add("wall_s", wall);
   c.residuals = {{"ow130_a", 0.021, 0.048, 34}, {"ow130_b", 0.019, 0.041, 34}};
   c.files["calibrated_scene.toml"] = "[material]\nfriction = 0.52\n";
-  c.info["tool_version"] = "test";
-  c.numbers["final_cost"] = cost.back();
-  c.numbers["evaluations"] = static_cast<double>(cost.size());
+  c.provenance.tool_version = "test";
+  c.diagnostics.final_cost = cost.back();
+  c.diagnostics.evaluations = cost.size();
   return c;
 }
 

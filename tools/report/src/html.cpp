@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <type_traits>
 
 #include <fmt/format.h>
 
@@ -262,9 +263,8 @@ void Calibration(Page& p, const ReportInputs& in, const ReportAnalysis& a) {
   if (!in.calibration) return;
   const CalibrationResult& c = *in.calibration;
   p.tag("h2", "Calibration", "id=\"calibration\"");
-  std::vector<std::string> summary;
-  for (const auto& [k, v] : c.numbers) summary.push_back(fmt::format("{} = {}", k, Number(v, 6)));
-  if (!summary.empty()) p.tag("p", fmt::format("{}", fmt::join(summary, "; ")), "class=\"meta\"");
+  const std::string search = DescribeSearch(c.diagnostics);
+  if (!search.empty()) p.tag("p", search + ".", "class=\"meta\"");
   p.raw("<table>\n");
   p.row({"parameter", "value ± std. error", "unit", "start", "bounds", "identifiable"}, true);
   for (const auto& q : c.parameters)
@@ -346,9 +346,11 @@ void ProvenanceSection(Page& p, const ReportInputs& in) {
     }
   p.raw("</table>\n");
   if (in.calibration) {
-    const auto& i = in.calibration->info;
     std::vector<std::string> parts;
-    for (const auto& [k, v] : i) parts.push_back(fmt::format("{}: {}", k, v));
+    ForEachField(*in.calibration, [&parts](const std::string& key, const auto& value) {
+      if constexpr (std::is_same_v<std::decay_t<decltype(value)>, std::string>)
+        if (!value.empty()) parts.push_back(fmt::format("{}: {}", key, value));
+    });
     p.tag("p", fmt::format("Calibration: {}", fmt::join(parts, "; ")), "class=\"meta\"");
   }
 }

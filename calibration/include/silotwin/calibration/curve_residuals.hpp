@@ -21,8 +21,8 @@
 // windows cover (each cell's error that of the mean). A calibration replays each load once per
 // point and compares the replay with that mean, instead of replaying every repeat: the same
 // information for a fraction of the replays (the repeats' spread still says how much a measured
-// curve shifts as a whole, dem_calibration.cpp), so more repeats cost nothing but their
-// measurement.
+// curve shifts as a whole, calibration/src/curve_modes.hpp), so more repeats cost nothing but
+// their measurement.
 #pragma once
 
 #include <optional>

@@ -27,7 +27,8 @@
 //   replay per coefficient would leave as much noise in the surface as the measurement has);
 // - the residuals' covariance is what the replays' scatter about the surface shows: the cells'
 //   noise scaled to it, and each curve's offset, tilt and bend; the surface is minimised and its
-//   errors propagated by generalised least squares with it (dem_calibration.cpp, CurveOffset);
+//   errors propagated by generalised least squares with it (calibration/src/curve_modes.hpp,
+//   response_surface.cpp);
 // - identifiability comes from the eigen-decomposition of the response surface's J^T W J in
 //   coordinates scaled by each parameter's resolution: a parameter whose standard error exceeds its
 //   resolution (or that lies along such a flat direction) is reported as not identifiable, with
@@ -84,8 +85,9 @@ struct CalibrationOptions {
   std::filesystem::path cache_file;  // empty: in memory only
   double huber_sigmas = 3.0;
   double min_signal_to_noise = 3.0;
-  // The polish's replicate designs (see Calibrate): added while the replays' noise is more than
-  // `max_replay_share` of a parameter's variance, at most `replicate_designs` of them.
+  // The polish's replicate designs (calibration/src/response_surface.cpp): added while the
+  // replays' noise is more than `max_replay_share` of a parameter's variance, at most
+  // `replicate_designs` of them.
   int replicate_designs = 2;
   double max_replay_share = 0.25;
 };
