@@ -55,6 +55,15 @@ double ParseNumber(const std::string& text, const std::string& where) {
   throw InputError(fmt::format("{}: '{}' is not a number", where, text));
 }
 
+// The fitted parameter a --bounds or --start item names ("young" for young_modulus_Pa).
+ParameterSpec& NamedSpec(std::vector<ParameterSpec>& specs, std::string name, const char* option) {
+  if (name == "young") name = "young_modulus_Pa";
+  auto it = std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
+  if (it == specs.end())
+    throw InputError(fmt::format("{}: '{}' is not a fitted parameter", option, name));
+  return *it;
+}
+
 }  // namespace
 
 void CheckSpec(const ParameterSpec& p) {
@@ -91,26 +100,16 @@ std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const st
     const auto eq = item.find('='), colon = item.find(':');
     if (eq == std::string::npos || colon == std::string::npos || colon < eq)
       throw InputError(fmt::format("--bounds: '{}' is not NAME=LOWER:UPPER", item));
-    std::string name = item.substr(0, eq);
-    if (name == "young") name = "young_modulus_Pa";
-    auto it =
-        std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
-    if (it == specs.end())
-      throw InputError(fmt::format("--bounds: '{}' is not a fitted parameter", name));
-    it->lower = ParseNumber(item.substr(eq + 1, colon - eq - 1), "--bounds " + name);
-    it->upper = ParseNumber(item.substr(colon + 1), "--bounds " + name);
+    ParameterSpec& p = NamedSpec(specs, item.substr(0, eq), "--bounds");
+    p.lower = ParseNumber(item.substr(eq + 1, colon - eq - 1), "--bounds " + p.name);
+    p.upper = ParseNumber(item.substr(colon + 1), "--bounds " + p.name);
   }
   for (const auto& item : Split(starts, ',')) {
     const auto eq = item.find('=');
     if (eq == std::string::npos)
       throw InputError(fmt::format("--start: '{}' is not NAME=VALUE", item));
-    std::string name = item.substr(0, eq);
-    if (name == "young") name = "young_modulus_Pa";
-    auto it =
-        std::find_if(specs.begin(), specs.end(), [&](const auto& s) { return s.name == name; });
-    if (it == specs.end())
-      throw InputError(fmt::format("--start: '{}' is not a fitted parameter", name));
-    it->start = ParseNumber(item.substr(eq + 1), "--start " + name);
+    ParameterSpec& p = NamedSpec(specs, item.substr(0, eq), "--start");
+    p.start = ParseNumber(item.substr(eq + 1), "--start " + p.name);
   }
   for (const auto& p : specs) CheckSpec(p);
   return specs;

@@ -21,9 +21,12 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <initializer_list>
 #include <limits>
 #include <map>
 #include <string>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "silotwin/core/timeseries.hpp"
@@ -98,6 +101,11 @@ struct CalibrationProvenance {
   std::string wall_friction;  // how the walls' friction was set, if not as a fitted parameter
 };
 
+// (name, field) pairs of one type, for ForEachField.
+template <class T, bool kConst>
+using FieldList =
+    std::initializer_list<std::pair<const char*, std::conditional_t<kConst, const T, T>*>>;
+
 struct CalibrationResult {
   std::vector<FittedParameter> parameters;
   std::vector<double> correlation;  // n x n row-major, n = parameters.size()
@@ -113,22 +121,28 @@ struct CalibrationResult {
 // std::string& (const for a const result).
 template <class Result, class F>
 void ForEachField(Result& r, F&& f) {
+  // A type's fields as (name, pointer) pairs; const for a const result.
+  constexpr bool kConst = std::is_const_v<Result>;
+  auto each = [&f](auto fields) {
+    for (auto [name, field] : fields) f(name, *field);
+  };
   auto& d = r.diagnostics;
-  f("start_cost", d.start_cost);
-  f("final_cost", d.final_cost);
-  f("evaluations", d.evaluations);
-  f("replays_run", d.replays_run);
-  f("replays_from_cache_file", d.replays_from_cache_file);
-  f("failed_evaluations", d.failed_evaluations);
-  f("mean_replay_wall_s", d.mean_replay_wall_s);
-  f("ceres_iterations", d.ceres_iterations);
-  f("residuals", d.residuals);
-  f("surface_points", d.surface_points);
-  f("surface_designs", d.surface_designs);
+  auto& p = r.provenance;
+  each(FieldList<double, kConst>{{"start_cost", &d.start_cost},
+                                 {"final_cost", &d.final_cost},
+                                 {"mean_replay_wall_s", &d.mean_replay_wall_s},
+                                 {"replay_share_of_variance", &d.replay_share_of_variance},
+                                 {"smallest_eigenvalue_scaled", &d.smallest_eigenvalue_scaled},
+                                 {"largest_eigenvalue_scaled", &d.largest_eigenvalue_scaled}});
+  each(FieldList<std::size_t, kConst>{{"evaluations", &d.evaluations},
+                                      {"replays_run", &d.replays_run},
+                                      {"replays_from_cache_file", &d.replays_from_cache_file},
+                                      {"failed_evaluations", &d.failed_evaluations},
+                                      {"ceres_iterations", &d.ceres_iterations},
+                                      {"residuals", &d.residuals},
+                                      {"surface_points", &d.surface_points},
+                                      {"surface_designs", &d.surface_designs}});
   f("final_point_replayed", d.final_point_replayed);
-  f("replay_share_of_variance", d.replay_share_of_variance);
-  f("smallest_eigenvalue_scaled", d.smallest_eigenvalue_scaled);
-  f("largest_eigenvalue_scaled", d.largest_eigenvalue_scaled);
   for (auto* curve : {&d.Q, &d.P_bottom}) {
     const std::string kind = curve == &d.Q ? "Q" : "P_bottom";
     for (auto [side, modes] :
@@ -139,16 +153,15 @@ void ForEachField(Result& r, F&& f) {
     }
     f("cell_noise_scale_" + kind, curve->cell_noise_scale);
   }
-  f("ceres_termination", d.ceres_termination);
-  f("ceres_message", d.ceres_message);
-  f("derivatives", d.derivatives);
-  f("model", d.model);
-  auto& p = r.provenance;
-  f("tool_version", p.tool_version);
-  f("command_line", p.command_line);
-  f("created_utc", p.created_utc);
-  f("scene_file", p.scene_file);
-  f("wall_friction", p.wall_friction);
+  each(FieldList<std::string, kConst>{{"ceres_termination", &d.ceres_termination},
+                                      {"ceres_message", &d.ceres_message},
+                                      {"derivatives", &d.derivatives},
+                                      {"model", &d.model},
+                                      {"tool_version", &p.tool_version},
+                                      {"command_line", &p.command_line},
+                                      {"created_utc", &p.created_utc},
+                                      {"scene_file", &p.scene_file},
+                                      {"wall_friction", &p.wall_friction}});
 }
 
 // One line on how the search went: cost, evaluations and replays, failures, Ceres iterations and
