@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <type_traits>
 
 #include <fmt/format.h>
 
@@ -165,9 +166,10 @@ void Summary(Page& p, const ReportInputs& in, const ReportAnalysis& a) {
   if (a.master_curve) {
     const auto& m = *a.master_curve;
     p.tag("p", fmt::format("Dissipation master curve W_D* = μ0 (4 h/Ds + α): μ0 = {:.4g} ± {:.2g}, "
-                           "α = {:.4g} ± {:.2g} (correlation {:.2f}; RMS residual {:.3g}; {}).",
-                           m.mu_0, m.mu_0_std, m.alpha, m.alpha_std, m.correlation, m.rms,
-                           a.master_curve_runs));
+                           "α = {:.4g} ± {:.2g} (correlation {:.2f}; robust scatter of the points "
+                           "{:.3g}, {} beyond the Huber threshold; {}).",
+                           m.mu_0.value, m.mu_0.std_error, m.alpha.value, m.alpha.std_error,
+                           m.correlation, m.residual_scale, m.downweighted, a.master_curve_runs));
   }
 }
 
@@ -261,9 +263,8 @@ void Calibration(Page& p, const ReportInputs& in, const ReportAnalysis& a) {
   if (!in.calibration) return;
   const CalibrationResult& c = *in.calibration;
   p.tag("h2", "Calibration", "id=\"calibration\"");
-  std::vector<std::string> summary;
-  for (const auto& [k, v] : c.numbers) summary.push_back(fmt::format("{} = {}", k, Number(v, 6)));
-  if (!summary.empty()) p.tag("p", fmt::format("{}", fmt::join(summary, "; ")), "class=\"meta\"");
+  const std::string search = DescribeSearch(c.diagnostics);
+  if (!search.empty()) p.tag("p", search + ".", "class=\"meta\"");
   p.raw("<table>\n");
   p.row({"parameter", "value ± std. error", "unit", "start", "bounds", "identifiable"}, true);
   for (const auto& q : c.parameters)
@@ -345,9 +346,11 @@ void ProvenanceSection(Page& p, const ReportInputs& in) {
     }
   p.raw("</table>\n");
   if (in.calibration) {
-    const auto& i = in.calibration->info;
     std::vector<std::string> parts;
-    for (const auto& [k, v] : i) parts.push_back(fmt::format("{}: {}", k, v));
+    ForEachField(*in.calibration, [&parts](const std::string& key, const auto& value) {
+      if constexpr (std::is_same_v<std::decay_t<decltype(value)>, std::string>)
+        if (!value.empty()) parts.push_back(fmt::format("{}: {}", key, value));
+    });
     p.tag("p", fmt::format("Calibration: {}", fmt::join(parts, "; ")), "class=\"meta\"");
   }
 }
