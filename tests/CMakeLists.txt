@@ -21,7 +21,7 @@ function(silotwin_add_tests name)
                        PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(module core cli dem twin vision calibration report)
+foreach(module core cli parallel dem twin vision calibration report study)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

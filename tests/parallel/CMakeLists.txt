@@ -1,0 +1,1 @@
+silotwin_add_tests(parallel_tests SOURCES job_pool_test.cpp LIBS silotwin_parallel LABELS parallel)
