@@ -53,24 +53,41 @@ TomlDocument TomlDocument::FromFile(const std::filesystem::path& file) {
 }
 
 namespace {
-// Walks every leaf key of `table` in document order (tables recurse, arrays count as one leaf).
-void CollectKeys(const toml::table& table, const std::string& prefix,
-                 std::vector<std::pair<std::string, toml::source_position>>& out) {
-  for (const auto& [key, node] : table) {
-    std::string dotted =
-        prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
-    if (const auto* sub = node.as_table()) {
-      if (sub->empty()) out.emplace_back(dotted, node.source().begin);
-      CollectKeys(*sub, dotted, out);
-    } else {
-      out.emplace_back(dotted, node.source().begin);
-    }
+// The name of element i of an array of tables in dotted paths and messages: "axis[1]" (1-based).
+std::string ElementName(const std::string& array, std::size_t i) {
+  return fmt::format("{}[{}]", array, i + 1);
+}
+
+bool IsArrayOfTables(const toml::node& node) {
+  const auto* array = node.as_array();
+  return array && !array->empty() &&
+         std::all_of(array->begin(), array->end(),
+                     [](const toml::node& e) { return e.is_table(); });
+}
+
+using KeyList = std::vector<std::pair<std::string, toml::source_position>>;
+
+// Every leaf key under `node` (named `dotted`) in document order: tables and arrays of tables
+// recurse (elements named ElementName), other arrays count as one leaf, an empty table as one.
+void CollectKeys(const toml::node& node, const std::string& dotted, KeyList& out) {
+  auto join = [](const std::string& prefix, std::string_view key) {
+    return prefix.empty() ? std::string(key) : prefix + "." + std::string(key);
+  };
+  if (const auto* table = node.as_table()) {
+    if (table->empty() && !dotted.empty()) out.emplace_back(dotted, node.source().begin);
+    for (const auto& [key, sub] : *table) CollectKeys(sub, join(dotted, key.str()), out);
+  } else if (IsArrayOfTables(node)) {
+    const auto& array = *node.as_array();
+    for (std::size_t i = 0; i < array.size(); ++i)
+      CollectKeys(array[i], ElementName(dotted, i), out);
+  } else {
+    out.emplace_back(dotted, node.source().begin);
   }
 }
 }  // namespace
 
 void TomlDocument::finish() const {
-  std::vector<std::pair<std::string, toml::source_position>> keys;
+  KeyList keys;
   CollectKeys(table_, "", keys);
   std::sort(keys.begin(), keys.end(), [](const auto& a, const auto& b) {
     return a.second.line != b.second.line ? a.second.line < b.second.line
@@ -232,6 +249,30 @@ std::optional<TomlSection> TomlSection::optional_table(std::string_view key) con
   const auto* t = node->as_table();
   if (!t) fail(key, "must be a table");
   return TomlSection(doc_, t, path_.empty() ? std::string(key) : path_ + "." + std::string(key));
+}
+
+std::vector<TomlSection> TomlSection::tables(std::string_view key) const {
+  const toml::node* node = lookup(key);
+  if (!node) return {};
+  if (!IsArrayOfTables(*node))
+    fail(key, fmt::format("must be an array of tables ([[{}]] entries)", key));
+  const std::string dotted = path_.empty() ? std::string(key) : path_ + "." + std::string(key);
+  std::vector<TomlSection> out;
+  const auto& array = *node->as_array();
+  for (std::size_t i = 0; i < array.size(); ++i) {
+    doc_->mark_read(ElementName(dotted, i));  // its unknown keys are "unknown key", not "table"
+    out.push_back(TomlSection(doc_, array[i].as_table(), ElementName(dotted, i)));
+  }
+  return out;
+}
+
+const toml::node* TomlSection::optional_node(std::string_view key) const {
+  const toml::node* node = lookup(key);
+  if (!node) return nullptr;
+  KeyList keys;
+  CollectKeys(*node, path_.empty() ? std::string(key) : path_ + "." + std::string(key), keys);
+  for (const auto& entry : keys) doc_->mark_read(entry.first);
+  return node;
 }
 
 TomlSection TomlSection::table(std::string_view key) const {

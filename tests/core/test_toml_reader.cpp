@@ -44,5 +44,32 @@ TEST(TomlReader, InRangeIsInclusiveOpenRangeIsNot) {
   EXPECT_FALSE(Message([&] { doc.root().number("a", {InOpenRange(0, 1)}); }).empty());
 }
 
+TEST(TomlReader, ArrayOfTablesIsStrictInsideEachEntry) {
+  TomlDocument doc("[[axis]]\nname = \"mu\"\n[[axis]]\nname = \"rho\"\nlables = 1\n", "s.toml");
+  const auto axes = doc.root().tables("axis");
+  ASSERT_EQ(axes.size(), 2u);
+  EXPECT_EQ(axes[0].string("name"), "mu");
+  EXPECT_EQ(axes[1].string("name"), "rho");
+  const std::string msg = Message([&] { doc.finish(); });
+  EXPECT_NE(msg.find("s.toml:5: [axis[2]] lables: unknown key"), std::string::npos) << msg;
+  EXPECT_TRUE(doc.root().tables("none").empty());
+  TomlDocument scalar("axis = 3\n", "s.toml");
+  EXPECT_NE(Message([&] { scalar.root().tables("axis"); }).find("must be an array of tables"),
+            std::string::npos);
+}
+
+TEST(TomlReader, ARawNodeCountsAsReadWithEverythingUnderIt) {
+  TomlDocument doc("[set]\nmaterial.friction = 0.3\nfill = { seed = 2 }\nvalues = [{ a = 1 }]\n",
+                   "s.toml");
+  const TomlSection set = doc.root().table("set");
+  const toml::node* material = set.optional_node("material");
+  ASSERT_NE(material, nullptr);
+  EXPECT_EQ(material->as_table()->get("friction")->value<double>(), 0.3);
+  ASSERT_NE(set.optional_node("fill"), nullptr);
+  ASSERT_NE(set.optional_node("values"), nullptr);
+  EXPECT_EQ(set.optional_node("absent"), nullptr);
+  EXPECT_NO_THROW(doc.finish());
+}
+
 }  // namespace
 }  // namespace silotwin

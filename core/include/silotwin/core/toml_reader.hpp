@@ -52,6 +52,12 @@ class TomlSection {
   // A sub-table; required or optional.
   TomlSection table(std::string_view key) const;
   std::optional<TomlSection> optional_table(std::string_view key) const;
+  // An array of tables ([[key]] entries; empty if the key is absent). Element i is the section
+  // "key[i+1]" in messages, and its unknown keys are reported by finish() like any other.
+  std::vector<TomlSection> tables(std::string_view key) const;
+  // The raw value, marked read with everything under it: for a value whose shape the caller checks
+  // itself (a study's settings, which may hold any scene key). nullptr if absent.
+  const toml::node* optional_node(std::string_view key) const;
 
   // Throws InputError "<file>: [<table>] <key>: <rule>".
   [[noreturn]] void fail(std::string_view key, std::string_view rule) const;
