@@ -12,12 +12,14 @@ namespace {
 
 // HDF5 prints its own error stack to stderr by default; silotwin reports errors itself. The
 // thread-safe library keeps that setting per thread, so every thread that opens a file silences
-// its own (concurrent calibration replays; a Group closed after a strong file close is an error
-// HDF5 would print).
-void SilenceThisThread() {
-  thread_local const bool silenced = H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr) >= 0;
-  (void)silenced;
-}
+// its own (concurrent calibration replays and sweep runs; a Group closed after a strong file close
+// is an error HDF5 would print). A thread also clears its stack when it ends: HDF5 1.10 cannot
+// free the records an ended thread left there, and at exit prints "infinite loop closing library".
+struct ThreadErrorStack {
+  ThreadErrorStack() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+  ~ThreadErrorStack() { H5Eclear2(H5E_DEFAULT); }
+};
+void SilenceThisThread() { thread_local const ThreadErrorStack stack; }
 
 hid_t Check(hid_t id, const std::string& what) {
   if (id < 0) throw RunError(fmt::format("HDF5: {} failed", what));
