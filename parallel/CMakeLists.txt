@@ -8,6 +8,8 @@ target_link_libraries(silotwin_parallel
 if(SILOTWIN_MPI)
   target_sources(silotwin_parallel PRIVATE src/mpi_pool.cpp)
   target_link_libraries(silotwin_parallel PRIVATE MPI::MPI_C)
+  # The C API from C++: without these, mpi.h pulls in the deprecated C++ bindings' library.
+  target_compile_definitions(silotwin_parallel PRIVATE OMPI_SKIP_MPICXX MPICH_SKIP_MPICXX)
 else()
   target_sources(silotwin_parallel PRIVATE src/no_mpi.cpp)
 endif()

@@ -14,6 +14,7 @@ CommandRunner SetupCheck(CLI::App& cmd);
 CommandRunner SetupCalibrate(CLI::App& cmd);
 CommandRunner SetupFit(CLI::App& cmd);
 CommandRunner SetupSimulate(CLI::App& cmd);
+CommandRunner SetupSweep(CLI::App& cmd);
 CommandRunner SetupReport(CLI::App& cmd);
 CommandRunner SetupTrack(CLI::App& cmd);
 CommandRunner SetupRender(CLI::App& cmd);

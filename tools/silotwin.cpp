@@ -33,6 +33,8 @@ const Subcommand kSubcommands[] = {
      silotwin::cli::SetupTrack},
     {"simulate", "replay an experiment in the DEM engine (scene file -> time series)",
      silotwin::cli::SetupSimulate},
+    {"sweep", "run a study: a base scene and its variations, locally or over MPI, resumable",
+     silotwin::cli::SetupSweep},
     {"calibrate", "fit DEM friction and stiffness to measured runs with Ceres",
      silotwin::cli::SetupCalibrate},
     {"fit", "fit Beverloo or the dissipation master curve to runs", silotwin::cli::SetupFit},
@@ -48,7 +50,8 @@ const Subcommand kSubcommands[] = {
 
 int main(int argc, char** argv) {
   silotwin::SetCommandLine(argc, argv);
-  auto logger = spdlog::stderr_color_st("silotwin");
+  // Thread-safe: sweeps and calibrations log from the runs they run in parallel.
+  auto logger = spdlog::stderr_color_mt("silotwin");
   logger->set_pattern("%^silotwin: %v%$");
   spdlog::set_default_logger(logger);
 

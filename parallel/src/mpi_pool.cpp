@@ -14,6 +14,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -203,7 +204,8 @@ class MpiJobPool : public JobPool {
       MPI_Status st;
       MPI_Iprobe(MPI_ANY_SOURCE, kResultTag, MPI_COMM_WORLD, &flag, &st);
       if (!flag) continue;
-      WireReader in(Receive(st));
+      const std::string message = Receive(st);
+      WireReader in(message);
       const std::size_t job = in.u64();
       JobResult r;
       r.status = static_cast<JobStatus>(in.u64());
