@@ -7,8 +7,10 @@
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/experiment.hpp"
+#include "silotwin/study/study.hpp"
 #include "silotwin/twin/scene.hpp"
 #include "silotwin/twin/simulate.hpp"
+#include "sweep_check.hpp"
 
 namespace silotwin::cli {
 
@@ -77,17 +79,21 @@ void PrintScene(const twin::Scene& s) {
 
 CommandRunner SetupCheck(CLI::App& cmd) {
   auto files = std::make_shared<std::vector<std::string>>();
-  cmd.add_option("files", *files, "experiment or scene (.toml) files to validate")->required();
+  cmd.add_option("files", *files, "experiment, scene or study (.toml) files to validate")
+      ->required();
   cmd.footer(
       "Examples:\n"
       "  silotwin check data_samples/reference/experiment.toml\n"
       "  silotwin check data_samples/*/experiment.toml\n"
+      "  silotwin check data_samples/studies/reduced.toml   (every row and its cost)\n"
       "Every file is checked; the exit status is 2 if any of them breaks a rule.");
   return [files]() {
     int status = kExitOk;
     for (const auto& file : *files) {
       try {
-        if (twin::LooksLikeScene(file))
+        if (study::LooksLikeStudy(file))
+          PrintStudy(study::LoadStudy(file));
+        else if (twin::LooksLikeScene(file))
           PrintScene(twin::LoadScene(file));
         else
           PrintExperiment(LoadExperiment(file));
