@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -265,12 +266,28 @@ void Materialise(StudyRow& row, const Base& base, const std::string& study_file)
 }
 
 // Parses the row's files with the scene's and the experiment's own rules.
+// Parses the row's files with the scene's and the experiment's own rules. Their messages name the
+// study and the row; a line number would point into a file the user never wrote, so it goes.
 void ParseRow(StudyRow& row, const std::string& study_file, const std::filesystem::path& scratch) {
   const std::string where = fmt::format("{}: row {}", study_file, row.name);
-  ParseExperiment(row.experiment_text, where + " (experiment)");
-  const std::filesystem::path dir = scratch / row.name;
-  WriteRowFiles(row, dir);
-  row.scene = twin::ParseScene(row.scene_text, where, dir);
+  const std::string experiment = where + " (experiment)";
+  try {
+    ParseExperiment(row.experiment_text, experiment);
+    const std::filesystem::path dir = scratch / row.name;
+    WriteRowFiles(row, dir);
+    row.scene = twin::ParseScene(row.scene_text, where, dir);
+  } catch (const InputError& e) {
+    std::string msg = e.what();
+    for (const std::string& source : {experiment, where}) {
+      const std::size_t digits = source.size() + 1;
+      if (msg.starts_with(source + ":") && digits < msg.size() && std::isdigit(msg[digits])) {
+        const std::size_t end = msg.find(':', digits);
+        if (end != std::string::npos) msg.erase(source.size(), end - source.size());
+        break;
+      }
+    }
+    throw InputError(msg);
+  }
 }
 
 }  // namespace
