@@ -442,6 +442,9 @@ void Simulation::start_fresh() {
     const auto key = f.root().string_attr("key");
     if (key && *key == PackingKeyText(s_, dt_)) {
       t_.engine.restore_state(ReadEngineState(f.root().open_group("engine")));
+      // The run states the packing's settling as if it had settled it: the same numbers
+      // whichever run of a sweep settled the packing.
+      b_.settle_ke = f.root().double_attr("ke_per_parcel_J").value_or(std::nan(""));
       b_.packing_reused = true;
       b_.fill_time_s = t_.engine.time_s();
       b_.phase = Phase::kPiston;
