@@ -17,9 +17,9 @@ struct CliResult {
   std::string output;  // stdout and stderr together
 };
 
-// `args` is appended to the binary's path verbatim (quote it yourself).
-inline CliResult RunCli(const std::string& args) {
-  const std::string cmd = std::string(SILOTWIN_BINARY) + " " + args + " 2>&1";
+// Runs a shell command line (stdout and stderr captured together).
+inline CliResult RunShell(const std::string& command) {
+  const std::string cmd = command + " 2>&1";
   CliResult result;
   FILE* pipe = popen(cmd.c_str(), "r");
   if (!pipe) return result;
@@ -29,6 +29,11 @@ inline CliResult RunCli(const std::string& args) {
   const int raw = pclose(pipe);
   result.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
   return result;
+}
+
+// `args` is appended to the binary's path verbatim (quote it yourself).
+inline CliResult RunCli(const std::string& args) {
+  return RunShell(std::string(SILOTWIN_BINARY) + " " + args);
 }
 
 // A fresh, empty directory under the system temp dir, removed by the destructor.
