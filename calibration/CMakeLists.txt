@@ -5,10 +5,11 @@ add_library(silotwin_calibration
   src/dem_calibration.cpp
   src/evaluation_cache.cpp
   src/fitted_laws.cpp
-  src/flow_window.cpp)
+  src/flow_window.cpp
+  src/replay_jobs.cpp)
 target_include_directories(silotwin_calibration PUBLIC include)
 target_link_libraries(silotwin_calibration
-  PUBLIC silotwin_core silotwin_flags
+  PUBLIC silotwin_core silotwin_parallel silotwin_flags
   PRIVATE Ceres::ceres Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads)
 # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
 # small dense eigen-solver is inlined with -march=native; it is not in our code.
