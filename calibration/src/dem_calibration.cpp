@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -10,7 +9,6 @@
 #include <mutex>
 #include <set>
 #include <sstream>
-#include <thread>
 
 #include <ceres/ceres.h>
 #include <fmt/format.h>
@@ -19,6 +17,7 @@
 
 #include "silotwin/calibration/evaluation_cache.hpp"
 #include "silotwin/calibration/fitted_laws.hpp"
+#include "silotwin/calibration/replay_jobs.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/progress.hpp"
 
@@ -162,6 +161,9 @@ class Evaluator {
       : model_(model),
         targets_(targets),
         options_(options),
+        own_pool_(options.pool ? nullptr
+                               : parallel::MakeLocalJobPool(ReplayJobHandler(model), options.jobs)),
+        pool_(options.pool ? *options.pool : *own_pool_),
         cache_(options.cache_file),
         progress_("calibrate", 0) {
     for (const auto& p : options.parameters) names_.push_back(p.name);
@@ -188,38 +190,35 @@ class Evaluator {
       bool cached = false;
     };
     std::vector<TaskResult> results(tasks.size());
-    std::atomic<std::size_t> next{0};
-    auto worker = [&]() {
-      for (std::size_t k = next++; k < tasks.size(); k = next++) {
-        const Task& task = tasks[k];
-        const MeasuredTarget& target = targets_[task.condition];
-        const std::string key = EvaluationCache::Key(model_.identity(), target.condition,
-                                                     values[task.point], target.stop);
-        if (auto hit = cache_.find(key)) {
-          results[k] = {std::move(hit->run), "", hit->wall_s, true};
-          continue;
-        }
-        const auto begin = std::chrono::steady_clock::now();
-        try {
-          Run run = model_.Simulate(target.condition, names_, values[task.point], target.stop);
-          const double wall =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-          run.name = target.run;
-          cache_.store(key, names_, values[task.point], {run, wall});
-          results[k] = {std::move(run), "", wall, false};
-        } catch (const std::exception& e) {
-          results[k].error = e.what();
-          results[k].wall_s =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-        }
+    // The replays the cache does not hold run on the job pool (threads or MPI ranks), `jobs` or
+    // one per rank at a time.
+    std::vector<std::string> keys(tasks.size());
+    std::vector<parallel::Job> jobs;
+    std::vector<std::size_t> job_task;
+    for (std::size_t k = 0; k < tasks.size(); ++k) {
+      const MeasuredTarget& target = targets_[tasks[k].condition];
+      keys[k] = EvaluationCache::Key(model_.identity(), target.condition, values[tasks[k].point],
+                                     target.stop);
+      if (auto hit = cache_.find(keys[k])) {
+        results[k] = {std::move(hit->run), "", hit->wall_s, true};
+        continue;
       }
-    };
-    const unsigned threads =
-        static_cast<unsigned>(std::min<std::size_t>(std::max(1u, options_.jobs), tasks.size()));
-    std::vector<std::thread> pool;
-    for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
-    worker();
-    for (auto& t : pool) t.join();
+      jobs.push_back(
+          {EncodeReplayJob(target.condition, names_, values[tasks[k].point], target.stop),
+           std::nullopt});
+      job_task.push_back(k);
+    }
+    pool_.Run(jobs, [&](std::size_t j, parallel::JobResult r) {
+      const std::size_t k = job_task[j];
+      if (r.status != parallel::JobStatus::kDone) {
+        results[k].error = r.output;
+        return;
+      }
+      ReplayOutput replay = DecodeReplayOutput(r.output);
+      replay.run.name = targets_[tasks[k].condition].run;
+      cache_.store(keys[k], names_, values[tasks[k].point], {replay.run, replay.wall_s});
+      results[k] = {std::move(replay.run), "", replay.wall_s, false};
+    });
 
     std::vector<PointResult> out(points_u.size());
     for (std::size_t p = 0; p < points_u.size(); ++p) {
@@ -317,7 +316,7 @@ class Evaluator {
     const double n = static_cast<double>(names_.size());
     const double left_iterations = std::max(0, options_.max_iterations - iteration_);
     const double rest = left_iterations * (2 * n + 1) * static_cast<double>(targets_.size()) *
-                        per_replay / std::max(1u, options_.jobs);
+                        per_replay / std::max(1u, pool_.workers());
     progress_.update(
         static_cast<double>(evaluations()),
         fmt::format("eval {} (it {}), cost {:.4g}, {}, {:.2f} s/replay, rest <= {:.0f} s",
@@ -327,6 +326,8 @@ class Evaluator {
   const ReplayModel& model_;
   std::vector<MeasuredTarget>& targets_;
   const CalibrationOptions& options_;
+  std::unique_ptr<parallel::JobPool> own_pool_;
+  parallel::JobPool& pool_;
   EvaluationCache cache_;
   Progress progress_;
   std::vector<std::string> names_;

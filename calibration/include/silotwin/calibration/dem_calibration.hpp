@@ -48,6 +48,10 @@
 #include "silotwin/calibration/replay_model.hpp"
 #include "silotwin/core/calibration_file.hpp"
 
+namespace silotwin::parallel {
+class JobPool;
+}
+
 namespace silotwin::calib {
 
 enum class ParameterScale { kLinear, kLog };
@@ -79,7 +83,10 @@ std::vector<ParameterSpec> ParseParameters(const std::string& fit_list, const st
 struct CalibrationOptions {
   std::vector<ParameterSpec> parameters;
   ResidualOptions residuals;
-  unsigned jobs = 2;
+  unsigned jobs = 2;  // replays at once on the local pool that Calibrate makes without `pool`
+  // Where the replays run: a pool built with ReplayJobHandler(model) (replay_jobs.hpp), e.g. over
+  // MPI ranks; null: a local pool of `jobs` threads.
+  parallel::JobPool* pool = nullptr;
   int max_iterations = 12;
   std::filesystem::path cache_file;  // empty: in memory only
   double huber_sigmas = 3.0;
