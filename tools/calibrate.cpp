@@ -12,10 +12,12 @@
 
 #include "commands.hpp"
 #include "silotwin/calibration/dem_calibration.hpp"
+#include "silotwin/calibration/replay_jobs.hpp"
 #include "silotwin/calibration/twin_replay.hpp"
 #include "silotwin/core/calibration_file.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/timeseries.hpp"
+#include "silotwin/parallel/job_pool.hpp"
 #include "silotwin/twin/scene.hpp"
 
 namespace silotwin::cli {
@@ -33,6 +35,7 @@ struct CalibrateArgs {
   std::string work_dir;  // default: <output>.replays
   std::string residuals = "Q";
   unsigned jobs = 2;
+  int threads_per_rank = 1;
   int max_iterations = 12;
   int replicate_designs = 2;
   std::size_t cells = 20;
@@ -42,7 +45,11 @@ struct CalibrateArgs {
 
 int RunCalibrate(const CalibrateArgs& a) {
   const twin::Scene scene = twin::LoadScene(a.scene);
-  const calib::TwinReplay model(scene, a.work_dir.empty() ? a.output + ".replays" : a.work_dir);
+  const calib::TwinReplay model(scene, a.work_dir.empty() ? a.output + ".replays" : a.work_dir,
+                                a.threads_per_rank);
+  // Under mpirun or srun every rank holds the model; rank 0 calibrates, the others replay.
+  const auto pool = parallel::StartJobPool(calib::ReplayJobHandler(model), a.jobs);
+  if (!pool) return kExitOk;
   std::vector<Run> measured;
   for (const auto& file : a.measured)
     for (auto& run : ReadRuns(file)) {
@@ -52,6 +59,7 @@ int RunCalibrate(const CalibrateArgs& a) {
   calib::CalibrationOptions options;
   options.parameters = calib::ParseParameters(a.fit, a.bounds, model, a.start);
   options.jobs = a.jobs;
+  options.pool = pool.get();
   options.max_iterations = a.max_iterations;
   options.replicate_designs = a.replicate_designs;
   options.cache_file = a.cache.empty() ? a.output + ".cache.jsonl" : a.cache;
@@ -110,7 +118,13 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
   cmd.add_option("--residuals", a->residuals, "Q (Q on an h grid), h (h(t)) or Q,h")
       ->check(CLI::IsMember({"Q", "h", "Q,h", "h,Q"}))
       ->capture_default_str();
-  cmd.add_option("-j,--jobs", a->jobs, "replays run in parallel")->check(CLI::Range(1, 256));
+  cmd.add_option("-j,--jobs", a->jobs,
+                 "replays run in parallel without MPI; under mpirun or srun one per rank")
+      ->check(CLI::Range(1, 256));
+  cmd.add_option("--threads-per-rank", a->threads_per_rank,
+                 "OpenMP threads of each replay, in a rank or a local job")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   cmd.add_option("--max-iterations", a->max_iterations, "Ceres iterations")
       ->check(CLI::Range(1, 1000));
   cmd.add_option("--replicate-designs", a->replicate_designs,
@@ -132,6 +146,7 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
       "--bounds friction=0.2:1.0 -o CALIB.h5\n"
       "  silotwin calibrate --measured run.h5 --scene s.toml --start friction=0.3,young=2.1e8 "
       "-o CALIB.h5\n"
+      "  mpirun -np 8 silotwin calibrate --measured ow30.h5 ow60.h5 --scene s.toml -o CALIB.h5\n"
       "A restarted calibration with the same -o reuses every replay in OUTPUT.cache.jsonl.\n"
       "Parameters the data cannot determine are reported as such, with the flat direction.");
   return [a]() { return RunCalibrate(*a); };

@@ -25,16 +25,19 @@ double* MaterialField(twin::Scene& s, const std::string& name) {
 
 }  // namespace
 
-TwinReplay::TwinReplay(twin::Scene scene, std::filesystem::path work_dir)
-    : scene_(std::move(scene)), work_dir_(std::move(work_dir)) {
+TwinReplay::TwinReplay(twin::Scene scene, std::filesystem::path work_dir, int threads)
+    : scene_(std::move(scene)), work_dir_(std::move(work_dir)), threads_(std::max(1, threads)) {
   std::filesystem::create_directories(work_dir_ / "packings");
 }
 
 std::string TwinReplay::identity() const {
   // VersionDetail names the git revision the engine was built from: a cached replay of an older
   // engine (or of the exact-tally pair law, see Simulate) is never taken for a new one.
-  return fmt::format("silotwin twin {}; replay without energy tallies\n{}\n{}", VersionDetail(),
-                     scene_.source_text, scene_.experiment.source_text);
+  // A replay's bits depend on its thread count: more than one is part of the identity (one, the
+  // default, keeps the caches of earlier calibrations valid).
+  const std::string threads = threads_ == 1 ? "" : fmt::format(" on {} threads", threads_);
+  return fmt::format("silotwin twin {}; replay without energy tallies{}\n{}\n{}", VersionDetail(),
+                     threads, scene_.source_text, scene_.experiment.source_text);
 }
 
 bool TwinReplay::has_parameter(const std::string& name) const {
@@ -65,7 +68,7 @@ Run TwinReplay::Simulate(const ReplayCondition& condition, std::span<const std::
   // than the measured run did, and must still reach the bottom of the window.
   if (stop.max_time_s > 0) s.run.duration_s = stop.max_time_s;
   s.snapshots.interval_s = 0;
-  s.run.threads = 1;  // the calibration runs replays in parallel instead
+  s.run.threads = threads_;  // the calibration runs replays in parallel besides
   twin::SimulateOptions options;
   options.output = work_dir_ / fmt::format("replay_{}_{}.h5", ::getpid(), ++counter_);
   options.packing_cache = work_dir_ / "packings";

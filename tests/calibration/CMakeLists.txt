@@ -1,6 +1,7 @@
 silotwin_add_tests(calibration_tests
   SOURCES fitted_laws_test.cpp fit_cli_test.cpp dem_calibration_test.cpp calibrate_cli_test.cpp
-  LIBS silotwin_calibration silotwin_core fmt::fmt nlohmann_json::nlohmann_json
+          replay_jobs_test.cpp
+  LIBS silotwin_calibration silotwin_parallel silotwin_core fmt::fmt nlohmann_json::nlohmann_json
   LABELS calibration)
 if(TARGET silotwin_calibration_twin)
   # The ReplayModel over the real twin on a few hundred grains: concurrency, stopping, failures.

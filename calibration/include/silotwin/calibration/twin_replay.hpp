@@ -25,8 +25,9 @@ namespace silotwin::calib {
 
 class TwinReplay : public ReplayModel {
  public:
-  // `work_dir` holds the scratch runs and the packing cache; created if missing.
-  TwinReplay(twin::Scene scene, std::filesystem::path work_dir);
+  // `work_dir` holds the scratch runs and the packing cache; created if missing. Each replay runs
+  // `threads` OpenMP threads (the calibration runs replays in parallel besides).
+  TwinReplay(twin::Scene scene, std::filesystem::path work_dir, int threads = 1);
 
   const Experiment& experiment() const override { return scene_.experiment; }
   std::string identity() const override;
@@ -44,6 +45,7 @@ class TwinReplay : public ReplayModel {
  private:
   twin::Scene scene_;
   std::filesystem::path work_dir_;
+  int threads_ = 1;
   mutable std::atomic<int> counter_{0};
 };
 
