@@ -352,25 +352,21 @@ void ProvenanceSection(Page& p, const ReportInputs& in) {
   }
 }
 
-}  // namespace
-
-std::string RenderReportHtml(const ReportInputs& in, const ReportAnalysis& a,
-                             const std::string& plotly_js) {
+// The page up to its first section: plotly inlined, the title, who made it and how.
+void PageHead(Page& p, const std::string& title, const std::string& plotly_js) {
   if (plotly_js.find("</script") != std::string::npos ||
       plotly_js.find("</SCRIPT") != std::string::npos)
     throw RunError("plotly.js: the bundle contains '</script' and cannot be inlined");
   const Provenance made = Provenance::Current();
-
-  Page p;
   p.raw("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
   p.raw("<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n");
   p.raw("<meta name=\"generator\" content=\"silotwin " + Escape(Version()) + "\">\n");
-  p.tag("title", in.request.title);
+  p.tag("title", title);
   p.raw(fmt::format("<style>{}</style>\n", kStyle));
   p.raw("<script>\n");
   p.raw(plotly_js);
   p.raw("\n</script>\n</head>\n<body>\n<main>\n");
-  p.tag("h1", in.request.title);
+  p.tag("h1", title);
   p.tag("p", fmt::format("Made by silotwin {} on {}.", made.tool_version, made.created_utc),
         "class=\"meta\"");
   p.raw("<p class=\"meta\">Command: <code>");
@@ -378,7 +374,26 @@ std::string RenderReportHtml(const ReportInputs& in, const ReportAnalysis& a,
   p.raw("</code></p>\n");
   p.tag("p", "Every chart saves as a vector figure (SVG) with the camera button of its toolbar.",
         "class=\"meta\"");
+}
 
+// The figures' data and the script that draws them, and the end of the page.
+void PageTail(Page& p, const std::vector<Figure>& all) {
+  nlohmann::json figures = nlohmann::json::array();
+  for (const auto& f : all)
+    if (f.drawn()) figures.push_back({{"id", f.id}, {"data", f.data}, {"layout", f.layout}});
+  p.raw("<script type=\"application/json\" id=\"silotwin-figures\">");
+  p.raw(ScriptSafeJson(figures));
+  p.raw("</script>\n<script>");
+  p.raw(kDrawScript);
+  p.raw("</script>\n</main>\n</body>\n</html>\n");
+}
+
+}  // namespace
+
+std::string RenderReportHtml(const ReportInputs& in, const ReportAnalysis& a,
+                             const std::string& plotly_js) {
+  Page p;
+  PageHead(p, in.request.title, plotly_js);
   Summary(p, in, a);
   Setup(p, in);
   std::string section;
@@ -389,15 +404,29 @@ std::string RenderReportHtml(const ReportInputs& in, const ReportAnalysis& a,
   }
   Calibration(p, in, a);
   ProvenanceSection(p, in);
+  PageTail(p, a.figures);
+  return p.str();
+}
 
-  nlohmann::json figures = nlohmann::json::array();
-  for (const auto& f : a.figures)
-    if (f.drawn()) figures.push_back({{"id", f.id}, {"data", f.data}, {"layout", f.layout}});
-  p.raw("<script type=\"application/json\" id=\"silotwin-figures\">");
-  p.raw(ScriptSafeJson(figures));
-  p.raw("</script>\n<script>");
-  p.raw(kDrawScript);
-  p.raw("</script>\n</main>\n</body>\n</html>\n");
+std::string RenderFigurePage(const std::string& title, const std::vector<PageSection>& sections,
+                             const std::string& plotly_js) {
+  Page p;
+  PageHead(p, title, plotly_js);
+  std::vector<Figure> figures;
+  for (const auto& section : sections) {
+    p.tag("h2", section.heading);
+    for (const auto& paragraph : section.paragraphs) p.tag("p", paragraph);
+    if (!section.table.empty()) {
+      p.raw("<table>\n");
+      for (std::size_t r = 0; r < section.table.size(); ++r) p.row(section.table[r], r == 0);
+      p.raw("</table>\n");
+    }
+    for (const auto& f : section.figures) {
+      FigureBlock(p, f);
+      figures.push_back(f);
+    }
+  }
+  PageTail(p, figures);
   return p.str();
 }
 

@@ -65,6 +65,17 @@ ReportAnalysis AnalyseReport(const ReportInputs& inputs);
 std::string RenderReportHtml(const ReportInputs& inputs, const ReportAnalysis& analysis,
                              const std::string& plotly_js);
 
+// A page in the report's style for other results (a study's claims): sections of paragraphs, an
+// optional table (its first row the header) and figures, self-contained like the report.
+struct PageSection {
+  std::string heading;
+  std::vector<std::string> paragraphs;
+  std::vector<std::vector<std::string>> table;
+  std::vector<Figure> figures;
+};
+std::string RenderFigurePage(const std::string& title, const std::vector<PageSection>& sections,
+                             const std::string& plotly_js);
+
 // Where the plotly.js bundle is: `explicit_path` if given, else $SILOTWIN_PLOTLY_JS, else
 // <dir of the running executable>/../share/silotwin/plotly-basic.min.js (where the build copies it
 // from tools/report/node_modules). RunError listing the places looked in if none exists.
