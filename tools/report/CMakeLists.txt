@@ -9,6 +9,7 @@ add_library(silotwin_report
   src/html.cpp
   src/inputs.cpp
   src/master_curve.cpp
+  src/plot.cpp
   src/sha256.cpp)
 target_include_directories(silotwin_report PUBLIC include)
 target_link_libraries(silotwin_report
