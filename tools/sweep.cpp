@@ -9,8 +9,13 @@
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
+#include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/toml_reader.hpp"
 #include "silotwin/parallel/job_pool.hpp"
+#include "silotwin/report/report.hpp"
+#include "silotwin/study/claims.hpp"
+#include "silotwin/study/claims_page.hpp"
 #include "silotwin/study/study.hpp"
 #include "silotwin/study/sweep.hpp"
 
@@ -24,6 +29,8 @@ extern "C" void OnSweepSignal(int) { g_interrupt.store(true); }
 struct SweepArgs {
   std::string study;
   std::string output;
+  std::string analyse;  // a finished sweep's directory
+  std::string plotly_js;
   unsigned jobs = 0;
   int threads_per_rank = 0;
   bool retry_failed = false;
@@ -38,7 +45,27 @@ unsigned LocalJobs(const SweepArgs& a, const study::Study& s) {
   return std::max(1u, cores / static_cast<unsigned>(std::max(1, threads)));
 }
 
+// The claims over a sweep's directory: the text on stdout, claims.json and claims.html in it.
+int RunAnalyse(const SweepArgs& a) {
+  const std::filesystem::path dir = a.analyse;
+  const study::ClaimsAnalysis claims = study::AnalyseClaims(dir);
+  fmt::print("{}", study::ClaimsText(claims));
+  WriteFileAtomically(dir / "claims.json", study::ClaimsJson(claims).dump(1) + "\n");
+  const auto plotly = report::FindPlotlyJs(
+      a.plotly_js.empty() ? std::nullopt : std::optional<std::filesystem::path>(a.plotly_js));
+  WriteFileAtomically(
+      dir / "claims.html",
+      report::RenderFigurePage(fmt::format("The claims of the study in {}", dir.string()),
+                               study::ClaimsPage(claims), ReadTextFile(plotly)));
+  fmt::print("  written          {}, {}\n", (dir / "claims.json").string(),
+             (dir / "claims.html").string());
+  return kExitOk;
+}
+
 int RunSweepCommand(const SweepArgs& a) {
+  if (!a.analyse.empty()) return RunAnalyse(a);
+  if (a.study.empty() || a.output.empty())
+    throw InputError("sweep: give STUDY.toml and -o DIR (or --analyse DIR)");
   // Every rank reads the study, so that bad input ends them all alike (status 2) before MPI
   // starts; the workers need nothing of it after that.
   const study::Study s = study::LoadStudy(a.study);
@@ -78,12 +105,20 @@ int RunSweepCommand(const SweepArgs& a) {
 
 CommandRunner SetupSweep(CLI::App& cmd) {
   auto a = std::make_shared<SweepArgs>();
-  cmd.add_option("study", a->study, "study file (.toml): a base scene and its variations")
-      ->required()
-      ->check(CLI::ExistingFile);
-  cmd.add_option("-o,--output", a->output,
-                 "the sweep's directory: summary, runs, inputs, packings (resumes what is there)")
-      ->required();
+  auto* study =
+      cmd.add_option("study", a->study, "study file (.toml): a base scene and its variations")
+          ->check(CLI::ExistingFile);
+  auto* output = cmd.add_option(
+      "-o,--output", a->output,
+      "the sweep's directory: summary, runs, inputs, packings (resumes what is there)");
+  auto* analyse =
+      cmd.add_option(
+             "--analyse", a->analyse,
+             "measure the study's claims over a finished sweep's directory (its finished runs): "
+             "the text, DIR/claims.json and DIR/claims.html")
+          ->check(CLI::ExistingDirectory);
+  analyse->excludes(study)->excludes(output);
+  cmd.add_option("--plotly-js", a->plotly_js, "with --analyse: the plotly.js bundle to inline");
   cmd.add_option("-j,--jobs", a->jobs,
                  "runs at once without MPI (default: cores / threads per run); under mpirun or "
                  "srun one run per rank")
@@ -100,6 +135,7 @@ CommandRunner SetupSweep(CLI::App& cmd) {
       "  mpirun -np 4 silotwin sweep data_samples/studies/reduced.toml -o reduced\n"
       "  srun -n 32 -c 2 silotwin sweep data_samples/studies/full.toml -o full "
       "--threads-per-rank 2\n"
+      "  silotwin sweep --analyse small        (the claims, with plots: small/claims.html)\n"
       "Running the same command again resumes: finished rows are kept, interrupted runs continue "
       "from their saved state. Ctrl-C or SIGTERM saves the running runs' state (exit status 1).");
   return [a]() { return RunSweepCommand(*a); };

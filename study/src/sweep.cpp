@@ -218,7 +218,7 @@ RowRecord FreshRecord(const Study& study, const StudyRow& row) {
 std::vector<RowRecord> Plan(const Study& study, const SweepOptions& o, SweepOutcome& outcome) {
   std::map<std::string, RowRecord> earlier;
   if (PathExists(o.dir / "summary.json"))
-    for (auto& r : ReadSummary(o.dir)) earlier[r.name] = std::move(r);
+    for (auto& r : ReadSummary(o.dir).rows) earlier[r.name] = std::move(r);
   std::vector<RowRecord> records;
   for (const auto& row : study.rows) {
     RowRecord fresh = FreshRecord(study, row);
@@ -321,20 +321,21 @@ parallel::JobHandler RunRowHandler(const std::atomic<bool>* interrupt) {
   };
 }
 
-std::vector<RowRecord> ReadSummary(const std::filesystem::path& dir) {
+SweepSummary ReadSummary(const std::filesystem::path& dir) {
   const std::filesystem::path file = dir / "summary.json";
   if (!IsRegularFile(file))
     throw InputError(fmt::format("{}: not found (not the directory of a sweep?)", file.string()));
-  std::vector<RowRecord> rows;
+  SweepSummary summary;
   try {
     const json j = json::parse(ReadTextFile(file));
     if (j.value("silotwin_format", "") != "sweep_summary")
       throw InputError(fmt::format("{}: not a sweep summary", file.string()));
-    for (const auto& r : j.at("rows")) rows.push_back(FromJson(r, file.string()));
+    summary.study = j.at("study").get<std::string>();
+    for (const auto& r : j.at("rows")) summary.rows.push_back(FromJson(r, file.string()));
   } catch (const json::exception& e) {
     throw InputError(fmt::format("{}: unreadable sweep summary: {}", file.string(), e.what()));
   }
-  return rows;
+  return summary;
 }
 
 SweepOutcome RunSweep(const Study& study, const SweepOptions& o, parallel::JobPool& pool) {

@@ -71,7 +71,11 @@ parallel::JobHandler RunRowHandler(const std::atomic<bool>* interrupt);
 
 SweepOutcome RunSweep(const Study& study, const SweepOptions& options, parallel::JobPool& pool);
 
-// The rows of DIR/summary.json (InputError naming the file if it is missing or not a summary).
-std::vector<RowRecord> ReadSummary(const std::filesystem::path& dir);
+struct SweepSummary {
+  std::string study;  // the study's name
+  std::vector<RowRecord> rows;
+};
+// DIR/summary.json (InputError naming the file if it is missing or not a summary).
+SweepSummary ReadSummary(const std::filesystem::path& dir);
 
 }  // namespace silotwin::study
