@@ -32,17 +32,54 @@ Measured RelativeChange(const Measured& low, const Measured& top) {  // low / to
 double Sigmas(const Measured& m) { return m.value / m.error; }
 bool Significant(const Measured& m) { return std::abs(Sigmas(m)) > kSigmas; }
 
+// How the comparisons a claim rests on came out: each beyond kSigmas for it or against it, and
+// their inverse-variance mean (signed so that the claim says it is positive), which resolves a
+// claim that every comparison supports but none alone beyond the noise.
+struct Tally {
+  std::size_t with = 0, against = 0, total = 0;
+  double weight = 0, weighted = 0;
+  void add(const Measured& d, bool claimed_positive) {
+    ++total;
+    const double signed_value = claimed_positive ? d.value : -d.value;
+    weight += 1 / (d.error * d.error);
+    weighted += signed_value / (d.error * d.error);
+    if (Significant(d)) (signed_value > 0 ? with : against) += 1;
+  }
+  Measured pooled() const { return {weighted / weight, 1 / std::sqrt(weight)}; }
+  bool holds() const {
+    return against == 0 && total > 0 && pooled().value / pooled().error > kSigmas;
+  }
+  std::string verdict(const std::string& what) const {
+    if (total == 0) return fmt::format("not measurable: no {}", what);
+    const Measured p = pooled();
+    const std::string counts = fmt::format(
+        "{} of {} {} for it beyond {:g} sigma, {} against; pooled {:+.1f} % +- {:.1f} % "
+        "({:+.1f} sigma) in the claimed direction",
+        with, total, what, kSigmas, against, 100 * p.value, 100 * p.error, p.value / p.error);
+    if (holds()) return "holds: " + counts;
+    if (against > 0 || p.value / p.error < -kSigmas) return "does not hold: " + counts;
+    return "not resolved: " + counts;
+  }
+};
+
 std::string Percent(const Measured& m) {
   return fmt::format("{:+.1f} % +- {:.1f} % ({:+.1f} sigma)", 100 * m.value, 100 * m.error,
                      Sigmas(m));
 }
 
-// Batch means over blocks at least `correlated` samples long (a sliding-window Q is correlated
-// over its window), 2 to 20 of them.
-Measured Mean(std::span<const double> values, std::size_t correlated) {
-  const std::size_t blocks = std::clamp<std::size_t>(values.size() / correlated, 2, 20);
+// The mean of correlated samples: batch means over blocks of 2 `window` samples (2 to 20 of them),
+// and at least the error a sliding-window average over `window` samples of an uncorrelated
+// process has, sd sqrt(window / n): a few blocks' scatter can be small by chance, and longer
+// correlations (intermittent flow) show in the blocks.
+Measured Mean(std::span<const double> values, std::size_t window) {
+  const std::size_t blocks = std::clamp<std::size_t>(values.size() / (2 * window), 2, 20);
   const calib::MeanWithError m = calib::BatchMean(values, blocks);
-  return {m.mean, m.std_error};
+  double var = 0;
+  for (double v : values) var += (v - m.mean) * (v - m.mean);
+  var /= static_cast<double>(values.size() - 1);
+  const double floor =
+      std::sqrt(var * static_cast<double>(window) / static_cast<double>(values.size()));
+  return {m.mean, std::max(m.std_error, floor)};
 }
 
 // ---- one run -----------------------------------------------------------------------------------
@@ -66,12 +103,12 @@ Curve Binned(const Run& run, const std::string& column, double tube_mm,
   return c;
 }
 
-// The first height (from the top) at which binned Q reaches half its rise.
-double HalfRiseHeight(const RunMeasures& m) {
-  if (!(m.rise.value > 0) || !Significant(m.rise)) return std::nan("");
-  const double half = m.Q_top.value + 0.5 * (m.Q_low.value - m.Q_top.value);
+// The first height (from the top) at which binned Q is kOnsetRise above the tall column's Q: a
+// fixed threshold, so a rise that is larger or starts higher in the column crosses it higher.
+double OnsetHeight(const RunMeasures& m) {
+  const double threshold = (1 + kOnsetRise) * m.Q_top.value;
   for (std::size_t i = m.Q_of_h.values.size(); i-- > 0;)
-    if (m.Q_of_h.values[i] >= half) return m.Q_of_h.h_over_Ds[i];
+    if (m.Q_of_h.values[i] >= threshold) return m.Q_of_h.h_over_Ds[i];
   return std::nan("");
 }
 
@@ -93,9 +130,10 @@ RunMeasures Measure(const Run& run, const std::string& row) {
   auto part = [&](const std::vector<double>& v, std::size_t from) {
     return std::span(v).subspan(from, third);
   };
-  const auto correlated = static_cast<std::size_t>(
+  // Samples of a sliding-window count share crossings over a Q window.
+  const auto window = static_cast<std::size_t>(
       std::ceil(run.numbers.at("Q_window_s") / run.numbers.at("output_interval_s")));
-  auto mean = [&](std::span<const double> v) { return Mean(v, correlated); };
+  auto mean = [&](std::span<const double> v) { return Mean(v, window); };
   m.Q = mean(std::span(q).subspan(w.begin, w.size()));
   m.Q_top = mean(part(q, w.begin));
   m.Q_low = mean(part(q, w.end - third));
@@ -107,15 +145,16 @@ RunMeasures Measure(const Run& run, const std::string& row) {
   m.P_change = RelativeChange(m.P_low, m.P_top);
   m.Q_of_h = Binned(run, "Q_per_s", m.tube_mm, w);
   m.P_of_h = Binned(run, "P_bottom_Pa", m.tube_mm, w);
-  m.half_rise_h_over_Ds = HalfRiseHeight(m);
+  m.onset_h_over_Ds = OnsetHeight(m);
   if (run.find("W_D_W") || run.find("W_D_star")) m.master = calib::ObserveMasterCurve(run);
   return m;
 }
 
-std::string HalfRise(const RunMeasures& m) {
-  return std::isfinite(m.half_rise_h_over_Ds)
-             ? fmt::format("; half the rise at h = {:.2f} Ds", m.half_rise_h_over_Ds)
-             : "";
+std::string Onset(const RunMeasures& m) {
+  return std::isfinite(m.onset_h_over_Ds)
+             ? fmt::format("; {:.0f} % above its start at h = {:.2f} Ds", 100 * kOnsetRise,
+                           m.onset_h_over_Ds)
+             : fmt::format("; never {:.0f} % above its start", 100 * kOnsetRise);
 }
 
 std::string Where(const RunMeasures& m) {
@@ -195,17 +234,24 @@ Claim ClaimA(const ClaimsAnalysis& a) {
     c.verdict = "not measurable: no unforced run";
     return c;
   }
-  bool flat = true, within5 = true;
+  std::size_t resolved = 0;
+  bool within5 = true;
   for (const auto* m : unforced) {
     c.evidence.push_back(fmt::format("height: {}, Q changes {}", Where(*m), Percent(m->rise)));
-    flat = flat && !Significant(m->rise);
+    resolved += Significant(m->rise);
     within5 = within5 && std::abs(m->rise.value) < 0.05;
   }
   bool material = true;
   MaterialIndependence(unforced, c, material);
-  c.verdict = flat && material      ? "holds"
-              : within5 && material ? "holds to 5 % (a change of Q with h is resolved in some runs)"
-                                    : "does not hold";
+  c.verdict =
+      resolved == 0 && material ? "holds"
+      : within5 && material
+          ? fmt::format("holds to 5 % (Q changes with h beyond {:g} sigma in {} of {} runs)",
+                        kSigmas, resolved, unforced.size())
+          : fmt::format(
+                "does not hold: Q changes with h beyond {:g} sigma in {} of {} "
+                "runs{}",
+                kSigmas, resolved, unforced.size(), material ? "" : ", and with the material");
   return c;
 }
 
@@ -223,36 +269,33 @@ std::map<std::pair<double, double>, std::vector<const RunMeasures*>> ForcedByMat
 Claim ClaimB(const ClaimsAnalysis& a) {
   Claim c{
       "b", "forced Q rises as the column shortens, more and earlier with a heavier load", "", {}};
-  bool rises = true, more = true, earlier = true;
-  std::size_t forced = 0, pairs = 0;
+  Tally rises, more;
+  std::size_t earlier = 0, later = 0;
   for (const auto& [material, runs] : ForcedByMaterial(a)) {
     for (const auto* m : runs) {
-      ++forced;
       c.evidence.push_back(fmt::format("{} (load {:g} g): Q rises {}{}", Where(*m), m->load_g,
-                                       Percent(m->rise), HalfRise(*m)));
-      rises = rises && m->rise.value > 0 && Significant(m->rise);
+                                       Percent(m->rise), Onset(*m)));
+      rises.add(m->rise, true);
     }
     for (std::size_t i = 1; i < runs.size(); ++i) {
-      ++pairs;
       const Measured d = Difference(runs[i]->rise, runs[i - 1]->rise);
-      const double dh = runs[i]->half_rise_h_over_Ds - runs[i - 1]->half_rise_h_over_Ds;
-      c.evidence.push_back(fmt::format(
-          "  {:g} g against {:g} g ({}): rise {:+.1f} % +- {:.1f} % more{}", runs[i]->load_g,
-          runs[i - 1]->load_g, runs[i]->material(), 100 * d.value, 100 * d.error,
-          std::isfinite(dh) ? fmt::format(", half-rise {:+.2f} Ds higher", dh) : ""));
-      more = more && d.value > 0;
-      earlier = earlier && !(dh < 0);
+      more.add(d, true);
+      // Earlier: the heavier crosses the onset threshold higher, or it alone crosses it.
+      const double heavy = runs[i]->onset_h_over_Ds, light = runs[i - 1]->onset_h_over_Ds;
+      if (std::isfinite(heavy) && (!std::isfinite(light) || heavy > light)) ++earlier;
+      if (std::isfinite(light) && (!std::isfinite(heavy) || light > heavy)) ++later;
+      c.evidence.push_back(
+          fmt::format("  {:g} g against {:g} g ({}): rise {:+.1f} % +- {:.1f} % "
+                      "({:+.1f} sigma) more",
+                      runs[i]->load_g, runs[i - 1]->load_g, runs[i]->material(), 100 * d.value,
+                      100 * d.error, Sigmas(d)));
     }
   }
-  if (forced == 0) {
-    c.verdict = "not measurable: no forced run";
-    return c;
-  }
-  c.verdict = !rises            ? "does not hold: not every forced run's Q rises significantly"
-              : pairs == 0      ? "holds for the rise; more and earlier not measurable (one load)"
-              : more && earlier ? "holds"
-              : more            ? "holds for more; not earlier in every material"
-                                : "does not hold: a heavier load does not always rise more";
+  c.verdict = fmt::format(
+      "rise: {}; more with a heavier load: {}; earlier: in {} of {} pairs "
+      "(later in {})",
+      rises.verdict("forced runs"), more.verdict("load pairs"), earlier, more.total, later);
+  if (rises.holds() && more.holds() && later == 0) c.verdict = "holds (" + c.verdict + ")";
   return c;
 }
 
@@ -260,7 +303,7 @@ Claim ClaimB(const ClaimsAnalysis& a) {
 void CompareRises(const ClaimsAnalysis& a, const std::string& what,
                   const std::function<double(const RunMeasures&)>& property,
                   const std::function<std::string(const RunMeasures&)>& others, Claim& c,
-                  std::size_t& pairs, std::size_t& smaller) {
+                  Tally& smaller) {
   std::map<std::string, std::vector<const RunMeasures*>> groups;
   for (const auto& m : a.runs)
     if (m.forced) groups[others(m)].push_back(&m);
@@ -269,8 +312,7 @@ void CompareRises(const ClaimsAnalysis& a, const std::string& what,
               [&](auto* x, auto* y) { return property(*x) < property(*y); });
     for (std::size_t i = 1; i < runs.size(); ++i) {
       const Measured d = Difference(runs[i]->rise, runs[i - 1]->rise);
-      ++pairs;
-      smaller += d.value < 0;
+      smaller.add(d, false);
       c.evidence.push_back(
           fmt::format("{} {:g} against {:g} ({}): rise {:+.1f} % +- {:.1f} % "
                       "({:+.1f} sigma)",
@@ -283,42 +325,37 @@ void CompareRises(const ClaimsAnalysis& a, const std::string& what,
 Claim ClaimC(const ClaimsAnalysis& a) {
   Claim c{
       "c", "the rise of forced Q is smaller for the denser grains and for higher friction", "", {}};
-  std::size_t dp = 0, ds = 0, fp = 0, fs = 0;
+  Tally density, friction;
   CompareRises(
       a, "density", [](const RunMeasures& m) { return m.density_kg_m3; },
       [](const RunMeasures& m) { return fmt::format("mu {:g}, {:g} g", m.friction, m.load_g); }, c,
-      dp, ds);
+      density);
   CompareRises(
       a, "friction", [](const RunMeasures& m) { return m.friction; },
       [](const RunMeasures& m) {
         return fmt::format("rho {:g}, {:g} g", m.density_kg_m3, m.load_g);
       },
-      c, fp, fs);
-  if (dp + fp == 0) {
-    c.verdict = "not measurable: no two forced runs differ in density or friction alone";
-    return c;
-  }
-  c.verdict =
-      fmt::format("{}: denser grains rise less in {} of {} pairs, higher friction in {} of {}",
-                  ds == dp && fs == fp ? "holds" : "does not hold in every pair", ds, dp, fs, fp);
+      c, friction);
+  c.verdict = fmt::format("denser grains: {}; higher friction: {}",
+                          density.verdict("density pairs"), friction.verdict("friction pairs"));
+  if (density.holds() && friction.holds()) c.verdict = "holds (" + c.verdict + ")";
   return c;
 }
 
 Claim ClaimD(const ClaimsAnalysis& a) {
   Claim c{"d", "the bottom pressure falls in unforced and rises in forced discharges", "", {}};
-  std::size_t right = 0;
+  Tally unforced, forced;
   for (const auto& m : a.runs) {
-    const bool ok =
-        (m.forced ? m.P_change.value > 0 : m.P_change.value < 0) && Significant(m.P_change);
-    right += ok;
+    (m.forced ? forced : unforced).add(m.P_change, m.forced);
     c.evidence.push_back(fmt::format("{} ({}): P_bottom {:.4g} -> {:.4g} Pa, {}", Where(m),
                                      m.forced ? "forced" : "unforced", m.P_top.value, m.P_low.value,
                                      Percent(m.P_change)));
   }
-  c.verdict = a.runs.empty()           ? "not measurable: no run"
-              : right == a.runs.size() ? "holds"
-                                       : fmt::format("does not hold in {} of {} runs",
-                                                     a.runs.size() - right, a.runs.size());
+  c.verdict = fmt::format("falls unforced: {}; rises forced: {}", unforced.verdict("unforced runs"),
+                          forced.verdict("forced runs"));
+  if (unforced.holds() && forced.holds() && unforced.with == unforced.total &&
+      forced.with == forced.total)
+    c.verdict = "holds (" + c.verdict + ")";
   return c;
 }
 

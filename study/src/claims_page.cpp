@@ -30,7 +30,7 @@ json ToJson(const RunMeasures& m) {
           {"h_top_mm", Number(m.h_top_mm)},
           {"h_low_mm", Number(m.h_low_mm)},
           {"rise", ToJson(m.rise)},
-          {"half_rise_h_over_Ds", Number(m.half_rise_h_over_Ds)},
+          {"onset_h_over_Ds", Number(m.onset_h_over_Ds)},
           {"P_bottom_top_Pa", ToJson(m.P_top)},
           {"P_bottom_low_Pa", ToJson(m.P_low)},
           {"P_bottom_change", ToJson(m.P_change)},
@@ -44,15 +44,14 @@ std::string Cell(const Measured& m, double scale = 1, const char* unit = "") {
 
 std::vector<std::vector<std::string>> RunTable(const ClaimsAnalysis& a) {
   std::vector<std::vector<std::string>> t = {{"run", "rho (kg/m³)", "mu", "load (g)", "D (mm)",
-                                              "Q (1/s)", "rise of Q", "half-rise h/Ds", "ΔP_bottom",
+                                              "Q (1/s)", "rise of Q", "onset h/Ds", "ΔP_bottom",
                                               "W_D* off the curve"}};
   for (const auto& m : a.runs)
-    t.push_back(
-        {m.row, fmt::format("{:g}", m.density_kg_m3), fmt::format("{:g}", m.friction),
-         m.forced ? fmt::format("{:g}", m.load_g) : "unforced", fmt::format("{:g}", m.orifice_mm),
-         Cell(m.Q), Cell(m.rise, 100, " %"),
-         std::isfinite(m.half_rise_h_over_Ds) ? fmt::format("{:.2f}", m.half_rise_h_over_Ds) : "–",
-         Cell(m.P_change, 100, " %"), Cell(m.master_deviation, 100, " %")});
+    t.push_back({m.row, fmt::format("{:g}", m.density_kg_m3), fmt::format("{:g}", m.friction),
+                 m.forced ? fmt::format("{:g}", m.load_g) : "unforced",
+                 fmt::format("{:g}", m.orifice_mm), Cell(m.Q), Cell(m.rise, 100, " %"),
+                 std::isfinite(m.onset_h_over_Ds) ? fmt::format("{:.2f}", m.onset_h_over_Ds) : "–",
+                 Cell(m.P_change, 100, " %"), Cell(m.master_deviation, 100, " %")});
   return t;
 }
 

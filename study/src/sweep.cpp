@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <limits>
 
 #include <fmt/format.h>
@@ -53,12 +54,20 @@ struct RowJob {
   }
 };
 
-std::string EncodeSummary(const twin::SimulateSummary& s, int threads) {
+std::string EncodeSummary(const twin::SimulateSummary& s, int threads, double cpu_s) {
   WireWriter w;
   w.u64(s.finished ? 1 : 0).str(s.stop_reason).f64(s.mean_Q_per_s).f64(s.t_end_s);
   w.f64(s.grains_out).f64(s.closure_error).f64(s.wall_s).u64(s.packing_reused ? 1 : 0);
-  w.u64(static_cast<std::uint64_t>(threads));
+  w.u64(static_cast<std::uint64_t>(threads)).f64(s.particle_steps_per_s * s.wall_s).f64(cpu_s);
   return w.take();
+}
+
+// CPU seconds of the calling thread: a run's own when it runs one thread (OpenMP runs a
+// one-thread team on the thread that meets it).
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
 
 void DecodeSummary(const std::string& bytes, RowRecord& r) {
@@ -72,6 +81,8 @@ void DecodeSummary(const std::string& bytes, RowRecord& r) {
   r.wall_s = in.f64();
   r.packing_reused = in.u64() != 0;
   r.threads = static_cast<int>(in.u64());
+  r.particle_steps = in.f64();
+  r.cpu_s = in.f64();
   in.expect_end();
 }
 
@@ -116,6 +127,8 @@ json ToJson(const RowRecord& r) {
           {"grains_out", Number(r.grains_out)},
           {"energy_closure", Number(r.energy_closure)},
           {"wall_s", Number(r.wall_s)},
+          {"cpu_s", Number(r.cpu_s)},
+          {"particle_steps", Number(r.particle_steps)},
           {"threads", r.threads},
           {"packing_reused", r.packing_reused},
           {"tool_version", r.tool_version},
@@ -143,6 +156,8 @@ RowRecord FromJson(const json& j, const std::string& file) {
   r.grains_out = Number(j.at("grains_out"));
   r.energy_closure = Number(j.at("energy_closure"));
   r.wall_s = Number(j.at("wall_s"));
+  r.cpu_s = Number(j.value("cpu_s", json()));
+  r.particle_steps = Number(j.value("particle_steps", json()));
   r.threads = j.at("threads").get<int>();
   r.packing_reused = j.at("packing_reused").get<bool>();
   r.tool_version = j.at("tool_version").get<std::string>();
@@ -161,8 +176,9 @@ std::string Csv(const Study& study, const std::vector<RowRecord>& rows) {
   std::vector<std::string> header = {"row"};
   for (const auto& a : study.axes) header.push_back(a);
   for (const auto& p : study.parameters) header.push_back(p);
-  for (const char* c : {"status", "mean_Q_per_s", "discharge_time_s", "grains_out",
-                        "energy_closure", "wall_s", "threads", "run_file", "stop_reason_or_error"})
+  for (const char* c :
+       {"status", "mean_Q_per_s", "discharge_time_s", "grains_out", "energy_closure", "wall_s",
+        "cpu_s", "particle_steps", "threads", "run_file", "stop_reason_or_error"})
     header.emplace_back(c);
   std::string out;
   auto line = [&](const std::vector<std::string>& cells) {
@@ -177,11 +193,12 @@ std::string Csv(const Study& study, const std::vector<RowRecord>& rows) {
     for (const auto& p : study.parameters)
       cells.push_back(r.settings.count(p) ? r.settings.at(p) : "");
     const bool ran = r.status == RowStatus::kFinished;
-    cells.insert(cells.end(), {ToString(r.status), ran ? num(r.mean_Q_per_s) : "",
-                               ran ? num(r.discharge_time_s) : "", ran ? num(r.grains_out) : "",
-                               ran ? num(r.energy_closure) : "", num(r.wall_s),
-                               r.threads ? fmt::format("{}", r.threads) : "", r.run_file,
-                               r.status == RowStatus::kFailed ? r.error : r.stop_reason});
+    cells.insert(
+        cells.end(),
+        {ToString(r.status), ran ? num(r.mean_Q_per_s) : "", ran ? num(r.discharge_time_s) : "",
+         ran ? num(r.grains_out) : "", ran ? num(r.energy_closure) : "", num(r.wall_s),
+         num(r.cpu_s), num(r.particle_steps), r.threads ? fmt::format("{}", r.threads) : "",
+         r.run_file, r.status == RowStatus::kFailed ? r.error : r.stop_reason});
     line(cells);
   }
   return out;
@@ -316,8 +333,9 @@ parallel::JobHandler RunRowHandler(const std::atomic<bool>* interrupt) {
   return [interrupt](const std::string& input) {
     const RowJob job = RowJob::Decode(input);
     int threads = 0;
+    const double cpu0 = ThreadCpuSeconds();
     const twin::SimulateSummary s = SimulateRow(job, interrupt, &threads);
-    return EncodeSummary(s, threads);
+    return EncodeSummary(s, threads, threads == 1 ? ThreadCpuSeconds() - cpu0 : kNaN);
   };
 }
 

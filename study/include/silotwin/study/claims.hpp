@@ -5,21 +5,24 @@
 // Per run, over its flowing window (calibration/flow_window.hpp: the flowing part, 15 % cut at each
 // end): mean Q; the "top" and "low" thirds of the window (the tall and the short column) give the
 // rise of Q, Q_low / Q_top - 1, and the change of the bottom pressure, each mean with its
-// batch-means error (correlated samples) and the rise's error propagated; a forced run's "half-rise
-// height" is the column height (in Ds) at which Q, binned in h, first reaches half its rise.
+// error (batch means over blocks of two Q windows, at least a sliding window's own) and the rise's error
+// propagated; a run's onset height is the column height (in Ds) at which Q, binned in h, first
+// lies kOnsetRise above the tall column's Q.
 //   (a) unforced Q does not depend on the column height (each unforced rise against 0) nor, for
 //       friction >= 0.4, on the material (the unforced runs at one orifice against their weighted
 //       mean: chi^2 and the largest deviation);
 //   (b) forced Q rises as the column shortens (each forced rise against 0), more and earlier with a
-//       heavier load (rise and half-rise height, heavier minus lighter, per material);
+//       heavier load (rise, heavier minus lighter, and onset height, per material);
 //   (c) that rise is smaller for the denser grains (per friction and load) and for a higher friction
 //       (per density and load, consecutive frictions);
 //   (d) the bottom pressure falls in unforced and rises in forced discharges;
 //   (e) W_D* against 4 h / Ds for every run, the master curve W_D* = mu_0 (4 h/Ds + alpha) fitted
 //       (calib::FitMasterCurve, the fit of `silotwin fit mastercurve`) over the runs with friction
 //       >= 0.4, and how far the others' points lie from it (mean relative deviation per run).
-// A verdict says "holds", "does not hold" or why it cannot be measured, with the numbers that
-// support or contradict it; a difference counts as significant beyond kSigmas standard errors.
+// A verdict says "holds", "does not hold", "not resolved" or why it cannot be measured, with the
+// numbers that support or contradict it: each comparison counts beyond kSigmas standard errors for
+// or against the claim, and their inverse-variance mean must lie beyond kSigmas in the claimed
+// direction for a claim to hold (with no comparison significantly against it).
 #pragma once
 
 #include <filesystem>
@@ -33,6 +36,8 @@
 namespace silotwin::study {
 
 inline constexpr double kSigmas = 3.0;
+// A forced run's onset of the rise: where Q is this much above the tall column's.
+inline constexpr double kOnsetRise = 0.10;
 // Friction below which the master curve is not expected to hold (docs/physics.md).
 inline constexpr double kMasterCurveMinFriction = 0.4;
 
@@ -54,7 +59,7 @@ struct RunMeasures {
   Measured Q_top, Q_low;              // first and last third of the window
   double h_top_mm = 0, h_low_mm = 0;  // their mean column heights
   Measured rise;                      // Q_low / Q_top - 1
-  double half_rise_h_over_Ds = std::numeric_limits<double>::quiet_NaN();
+  double onset_h_over_Ds = std::numeric_limits<double>::quiet_NaN();  // NaN: never kOnsetRise
   Measured P_top, P_low, P_change;  // bottom pressure, Pa; P_low / P_top - 1
   Curve Q_of_h, P_of_h;
   std::vector<calib::MasterCurvePoint> master;  // empty if the run has no energy tallies

@@ -47,6 +47,9 @@ struct RowRecord {
   double grains_out = 0;
   double energy_closure = 0;  // |in - out| / in (NaN without the energy balance)
   double wall_s = 0;
+  // What the run cost: engine particle-steps, and CPU seconds (NaN unless it ran one thread).
+  double cpu_s = 0;
+  double particle_steps = 0;
   int threads = 0;
   bool packing_reused = false;
   std::string tool_version;
