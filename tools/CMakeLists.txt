@@ -4,7 +4,7 @@ target_link_libraries(silotwin PRIVATE silotwin_core CLI11::CLI11 spdlog::spdlog
 add_subdirectory(report)  # silotwin_report and its plotly.js asset
 
 target_sources(silotwin PRIVATE check.cpp simulate.cpp calibrate.cpp fit.cpp report.cpp sweep.cpp
-                               sweep_check.cpp)
+                               sweep_check.cpp interrupt.cpp)
 target_link_libraries(silotwin PRIVATE silotwin_twin silotwin_calibration silotwin_calibration_twin
                       silotwin_parallel silotwin_study
                       silotwin_report nlohmann_json::nlohmann_json)

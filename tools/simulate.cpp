@@ -1,12 +1,10 @@
 // silotwin simulate SCENE -o RUN.h5: replays a scene in the DEM engine, from the fill to the end of
 // the discharge, into the shared time-series format (and snapshots, if the scene asks for them).
-#include <atomic>
-#include <csignal>
-
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
+#include "interrupt.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/twin/scene.hpp"
 #include "silotwin/twin/simulate.hpp"
@@ -14,9 +12,6 @@
 namespace silotwin::cli {
 
 namespace {
-
-std::atomic<bool> g_interrupt{false};
-extern "C" void OnSignal(int) { g_interrupt.store(true); }
 
 struct SimulateArgs {
   std::string scene;
@@ -61,12 +56,11 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
                           : std::filesystem::path(a->packings);
     o.resume = a->resume;
     o.energy_balance = !a->no_energy_balance;
-    o.interrupt = &g_interrupt;
-    std::signal(SIGINT, OnSignal);
-    std::signal(SIGTERM, OnSignal);
-    const twin::SimulateSummary s = twin::Simulate(scene, o);
-    std::signal(SIGINT, SIG_DFL);
-    std::signal(SIGTERM, SIG_DFL);
+    const twin::SimulateSummary s = [&] {
+      const InterruptGuard interrupt;
+      o.interrupt = interrupt.flag();
+      return twin::Simulate(scene, o);
+    }();
     if (!s.finished) {
       spdlog::warn(
           "interrupted at t = {:.4f} s of discharge: state saved to {}, series so far to {}; "

@@ -1,7 +1,5 @@
 // silotwin sweep STUDY.toml -o DIR: every row of a study replayed by the twin, on a local pool of
 // threads or, under mpirun / srun, over MPI ranks (study/sweep.hpp); resumable.
-#include <atomic>
-#include <csignal>
 #include <cstdio>
 #include <thread>
 
@@ -9,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
+#include "interrupt.hpp"
 #include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/toml_reader.hpp"
@@ -22,9 +21,6 @@
 namespace silotwin::cli {
 
 namespace {
-
-std::atomic<bool> g_interrupt{false};
-extern "C" void OnSweepSignal(int) { g_interrupt.store(true); }
 
 struct SweepArgs {
   std::string study;
@@ -71,18 +67,15 @@ int RunSweepCommand(const SweepArgs& a) {
   const study::Study s = study::LoadStudy(a.study);
   // The runs' own progress logs would interleave: a sweep reports one line per run instead.
   spdlog::set_level(spdlog::level::warn);
-  std::signal(SIGINT, OnSweepSignal);
-  std::signal(SIGTERM, OnSweepSignal);
-  const auto pool = parallel::StartJobPool(study::RunRowHandler(&g_interrupt), LocalJobs(a, s));
+  const InterruptGuard interrupt;
+  const auto pool = parallel::StartJobPool(study::RunRowHandler(interrupt.flag()), LocalJobs(a, s));
   if (!pool) return kExitOk;  // an MPI worker rank: it served its runs
   study::SweepOptions o;
   o.dir = a.output;
   o.threads_per_run = a.threads_per_rank;
   o.retry_failed = a.retry_failed;
-  o.interrupt = &g_interrupt;
+  o.interrupt = interrupt.flag();
   const study::SweepOutcome out = study::RunSweep(s, o, *pool);
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
   fmt::print("{}: {} finished, {} failed, {} interrupted, {} not started; {} kept from before\n",
              s.name, out.finished, out.failed, out.interrupted, out.not_started, out.kept);
   fmt::print("  summary          {}/summary.csv (and summary.json)\n", a.output);

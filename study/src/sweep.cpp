@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <ctime>
 #include <limits>
+#include <string_view>
+#include <utility>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -27,6 +29,13 @@ using parallel::WireReader;
 using parallel::WireWriter;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The statuses as the summary names them.
+constexpr std::pair<RowStatus, std::string_view> kStatusNames[] = {
+    {RowStatus::kPending, "pending"},
+    {RowStatus::kFinished, "finished"},
+    {RowStatus::kFailed, "failed"},
+    {RowStatus::kInterrupted, "interrupted"}};
 
 // ---- one row as a job --------------------------------------------------------------------------
 
@@ -136,9 +145,8 @@ json ToJson(const RowRecord& r) {
 }
 
 RowStatus StatusFrom(const std::string& s, const std::string& file) {
-  for (RowStatus st :
-       {RowStatus::kPending, RowStatus::kFinished, RowStatus::kFailed, RowStatus::kInterrupted})
-    if (ToString(st) == s) return st;
+  for (const auto& [status, name] : kStatusNames)
+    if (name == s) return status;
   throw InputError(fmt::format("{}: unknown row status '{}'", file, s));
 }
 
@@ -316,16 +324,8 @@ void Report(const RowRecord& r, std::size_t done, std::size_t total, unsigned wo
 }  // namespace
 
 std::string ToString(RowStatus status) {
-  switch (status) {
-    case RowStatus::kPending:
-      return "pending";
-    case RowStatus::kFinished:
-      return "finished";
-    case RowStatus::kFailed:
-      return "failed";
-    case RowStatus::kInterrupted:
-      return "interrupted";
-  }
+  for (const auto& [st, name] : kStatusNames)
+    if (st == status) return std::string(name);
   return "?";
 }
 

@@ -99,39 +99,24 @@ set = { experiment.silo.orifice_mm = 4 }
   EXPECT_EQ(again.source_text, Row(s, "light_D4").scene_text);
 }
 
-TEST(Study, AnUnknownSceneKeyNamesTheStudyTheRowAndTheKey) {
-  TempDir dir("study_unknown_scene_key");
-  const std::string msg = LoadError(WriteStudy(dir, R"(
-[[axis]]
-name = "mu"
-key = "material.frction"
-values = [0.3]
-)"));
-  EXPECT_NE(msg.find("study.toml: row mu0.3"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("[material] frction: unknown key"), std::string::npos) << msg;
-}
-
-TEST(Study, AnUnknownExperimentKeyNamesTheRowsExperiment) {
-  TempDir dir("study_unknown_experiment_key");
-  const std::string msg = LoadError(WriteStudy(dir, R"(
-[[row]]
-name = "D4"
-set = { experiment.silo.orifce_mm = 4 }
-)"));
-  EXPECT_NE(msg.find("row D4 (experiment)"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("orifce_mm"), std::string::npos) << msg;
-}
-
-TEST(Study, AValueOutOfRangeIsTheScenesRuleForThatRow) {
-  TempDir dir("study_range");
-  const std::string msg = LoadError(WriteStudy(dir, R"(
-[[axis]]
-name = "mu"
-key = "material.friction"
-values = [0.5, -0.1]
-)"));
-  EXPECT_NE(msg.find("row mu-0.1"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("[material] friction: must be >= 0"), std::string::npos) << msg;
+// A row's scene and experiment are checked by their own parsers; the message names the study, the
+// row and the key or rule.
+TEST(Study, ARowsBadSettingNamesTheStudyTheRowAndTheRule) {
+  TempDir dir("study_bad_setting");
+  const std::pair<std::string, std::vector<std::string>> cases[] = {
+      {"[[axis]]\nname = \"mu\"\nkey = \"material.frction\"\nvalues = [0.3]\n",
+       {"study.toml: row mu0.3: [material] frction: unknown key"}},
+      {"[[row]]\nname = \"D4\"\nset = { experiment.silo.orifce_mm = 4 }\n",
+       {"study.toml: row D4 (experiment): [silo] orifce_mm: unknown key"}},
+      {"[[axis]]\nname = \"mu\"\nkey = \"material.friction\"\nvalues = [0.5, -0.1]\n",
+       {"study.toml: row mu-0.1: [material] friction: must be >= 0"}},
+      {"[[row]]\nname = \"D40\"\nset = { experiment.silo.orifice_mm = 40 }\n",
+       {"row D40 (experiment)", "orifice_mm", "diameter_mm"}},
+  };
+  for (const auto& [body, expected] : cases) {
+    const std::string msg = LoadError(WriteStudy(dir, body));
+    for (const auto& e : expected) EXPECT_NE(msg.find(e), std::string::npos) << body << msg;
+  }
 }
 
 TEST(Study, TheStudysOwnMistakesAreErrors) {
