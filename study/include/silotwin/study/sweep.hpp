@@ -46,7 +46,7 @@ struct RowRecord {
   double discharge_time_s = 0;
   double grains_out = 0;
   double energy_closure = 0;  // |in - out| / in (NaN without the energy balance)
-  double wall_s = 0;
+  double wall_s = 0;          // of the invocation that finished it (a resumed run: its last part)
   // What the run cost: engine particle-steps, and CPU seconds (NaN unless it ran one thread).
   double cpu_s = 0;
   double particle_steps = 0;
