@@ -1,6 +1,7 @@
-// silotwin check FILE...: validates experiment and scene files and prints what follows from them;
-// for a scene, what its replay will cost.
+// silotwin check FILE...: validates experiment, scene and study files and prints what follows from
+// them; for a scene, what its replay will cost, for a study every row's.
 #include <cstdio>
+#include <map>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -8,6 +9,7 @@
 #include "commands.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/experiment.hpp"
+#include "silotwin/study/study.hpp"
 #include "silotwin/twin/cost.hpp"
 #include "silotwin/twin/scene.hpp"
 #include "silotwin/twin/simulate.hpp"
@@ -116,19 +118,62 @@ void PrintCost(const twin::Scene& s, bool measure) {
                             : std::string("none"));
 }
 
+
+// A study's rows with what each costs (twin::EstimateCost, the scene's own estimate): rows of one
+// material and fill share a settled packing, which only the first of them settles.
+void PrintStudy(const study::Study& s, bool measure) {
+  fmt::print("{}: valid study file ({}): {} rows over the base scene {}\n", s.source_path, s.name,
+             s.rows.size(), s.base_scene.string());
+  fmt::print("  energy balance   {}\n", s.energy_balance ? "on (W_D, P_mean, closure)" : "off");
+  twin::CostOptions o;
+  o.measure = measure;
+  o.energy_balance = s.energy_balance;
+  std::map<std::string, char> packings;  // packing key -> its letter
+  double particle_steps = 0, wall_s = 0, cpu_s = 0;
+  fmt::print("  {:<34} {:>8} {:>9} {:>11} {:>9} {:>10} {:>9}  {}\n", "row", "parcels", "dt s",
+             "Q_Bev 1/s", "T s", "p-steps", "wall", "packing");
+  for (const auto& row : s.rows) {
+    const twin::Scene& scene = row.scene;
+    const twin::ReplayCost c = twin::EstimateCost(scene, o);
+    const std::string key = twin::PackingKey(scene, c.dt_s);
+    const bool first = !packings.count(key);
+    if (first) packings[key] = static_cast<char>('A' + packings.size() % 26);
+    // A row that finds its packing settled pays only for the piston and the discharge.
+    const double settle_share = first ? 1.0 : 0.0;
+    const double steps = settle_share * c.settle.particle_steps + c.piston.particle_steps +
+                         c.discharge.particle_steps;
+    const double wall = settle_share * c.settle.wall_s + c.piston.wall_s + c.discharge.wall_s;
+    particle_steps += steps;
+    wall_s += wall;
+    if (c.speed) cpu_s += wall * c.cpu_s() / c.wall_s();  // the row's CPU per wall second
+    fmt::print("  {:<34} {:>8} {:>9.3g} {:>11.4g} {:>9.3g} {:>10.3g} {:>9}  {}{}\n", row.name,
+               c.parcels, c.dt_s, c.beverloo_Q_per_s, c.discharge.simulated_s, steps,
+               c.speed ? Duration(wall) : "-", packings[key], first ? " (settles it)" : "");
+  }
+  fmt::print("  packings         {} to settle (rows of one material and fill share one)\n",
+             packings.size());
+  fmt::print("  total            {:.3g} particle-steps", particle_steps);
+  if (measure)
+    fmt::print(": {} one row after another at the scene's threads, {} of CPU time\n",
+               Duration(wall_s), Duration(cpu_s));
+  else
+    fmt::print(" (--no-measure: no projected time)\n");
+}
 }  // namespace
 
 CommandRunner SetupCheck(CLI::App& cmd) {
   auto files = std::make_shared<std::vector<std::string>>();
   auto no_measure = std::make_shared<bool>(false);
-  cmd.add_option("files", *files, "experiment or scene (.toml) files to validate")->required();
+  cmd.add_option("files", *files, "experiment, scene or study (.toml) files to validate")
+      ->required();
   cmd.add_flag("--no-measure", *no_measure,
-               "scenes: print the particle-steps only, without measuring the engine's speed");
+               "scenes and studies: print the particle-steps only, without measuring the engine's speed");
   cmd.footer(
       "Examples:\n"
       "  silotwin check data_samples/reference/experiment.toml\n"
       "  silotwin check data_samples/*/experiment.toml\n"
       "  silotwin check data_samples/scenes/reference_full.toml\n"
+      "  silotwin check data_samples/studies/reduced.toml   (every row and its cost)\n"
       "Every file is checked; the exit status is 2 if any of them breaks a rule.\n"
       "For a scene, the cost of its replay is projected from a short measurement of the engine's\n"
       "speed on this machine (a few seconds), cached per build, machine, threads and contact law\n"
@@ -137,7 +182,9 @@ CommandRunner SetupCheck(CLI::App& cmd) {
     int status = kExitOk;
     for (const auto& file : *files) {
       try {
-        if (twin::LooksLikeScene(file)) {
+        if (study::LooksLikeStudy(file)) {
+          PrintStudy(study::LoadStudy(file), !*no_measure);
+        } else if (twin::LooksLikeScene(file)) {
           const twin::Scene scene = twin::LoadScene(file);
           PrintScene(scene);
           PrintCost(scene, !*no_measure);

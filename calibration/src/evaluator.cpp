@@ -1,15 +1,13 @@
 #include "evaluator.hpp"
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <limits>
-#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "search_space.hpp"
+#include "silotwin/calibration/replay_jobs.hpp"
 
 namespace silotwin::calib {
 
@@ -18,6 +16,9 @@ Evaluator::Evaluator(const ReplayModel& model, std::vector<MeasuredTarget>& targ
     : model_(model),
       targets_(targets),
       options_(options),
+      own_pool_(options.pool ? nullptr
+                             : parallel::MakeLocalJobPool(ReplayJobHandler(model), options.jobs)),
+      pool_(options.pool ? *options.pool : *own_pool_),
       cache_(options.cache_file),
       progress_("calibrate", 0) {
   for (const auto& p : options.parameters) names_.push_back(p.name);
@@ -45,38 +46,35 @@ std::vector<PointResult> Evaluator::Evaluate(const std::vector<std::vector<doubl
 std::vector<Evaluator::ReplayOutcome> Evaluator::RunReplays(
     const std::vector<Replay>& replays, const std::vector<std::vector<double>>& values) {
   std::vector<ReplayOutcome> results(replays.size());
-  std::atomic<std::size_t> next{0};
-  auto worker = [&]() {
-    for (std::size_t k = next++; k < replays.size(); k = next++) {
-      const Replay& task = replays[k];
-      const MeasuredTarget& target = targets_[task.condition];
-      const std::string key = EvaluationCache::Key(model_.identity(), target.condition,
-                                                   values[task.point], target.stop);
-      if (auto hit = cache_.find(key)) {
-        results[k] = {std::move(hit->run), "", hit->wall_s, true};
-        continue;
-      }
-      const auto begin = std::chrono::steady_clock::now();
-      try {
-        Run run = model_.Simulate(target.condition, names_, values[task.point], target.stop);
-        const double wall =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-        run.name = target.run;
-        cache_.store(key, names_, values[task.point], {run, wall});
-        results[k] = {std::move(run), "", wall, false};
-      } catch (const std::exception& e) {
-        results[k].error = e.what();
-        results[k].wall_s =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-      }
+  // The replays the cache does not hold run on the job pool (threads or MPI ranks), `jobs` or
+  // one per rank at a time.
+  std::vector<std::string> keys(replays.size());
+  std::vector<parallel::Job> jobs;
+  std::vector<std::size_t> job_replay;
+  for (std::size_t k = 0; k < replays.size(); ++k) {
+    const MeasuredTarget& target = targets_[replays[k].condition];
+    keys[k] = EvaluationCache::Key(model_.identity(), target.condition, values[replays[k].point],
+                                   target.stop);
+    if (auto hit = cache_.find(keys[k])) {
+      results[k] = {std::move(hit->run), "", hit->wall_s, true};
+      continue;
     }
-  };
-  const unsigned threads =
-      static_cast<unsigned>(std::min<std::size_t>(std::max(1u, options_.jobs), replays.size()));
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+    jobs.push_back(
+        {EncodeReplayJob(target.condition, names_, values[replays[k].point], target.stop),
+         std::nullopt});
+    job_replay.push_back(k);
+  }
+  pool_.Run(jobs, [&](std::size_t j, parallel::JobResult r) {
+    const std::size_t k = job_replay[j];
+    if (r.status != parallel::JobStatus::kDone) {
+      results[k].error = r.output;
+      return;
+    }
+    ReplayOutput replay = DecodeReplayOutput(r.output);
+    replay.run.name = targets_[replays[k].condition].run;
+    cache_.store(keys[k], names_, values[replays[k].point], {replay.run, replay.wall_s});
+    results[k] = {std::move(replay.run), "", replay.wall_s, false};
+  });
   return results;
 }
 
@@ -153,12 +151,12 @@ void Evaluator::Record(const std::vector<double>& values, double cost, double wa
   history_cached_.push_back(static_cast<double>(cached));
   history_failed_.push_back(failed ? 1.0 : 0.0);
   history_role_.push_back(static_cast<double>(static_cast<int>(role)));
-  // Estimated rest: the iterations left, each a stencil of 2n points and a trial, `jobs` at once.
+  // Estimated rest: the iterations left, each a stencil of 2n points and a trial, the pool's workers at once.
   const double per_replay = mean_replay_wall_s();
   const double n = static_cast<double>(names_.size());
   const double left_iterations = std::max(0, options_.max_iterations - iteration_);
   const double rest = left_iterations * (2 * n + 1) * static_cast<double>(targets_.size()) *
-                      per_replay / std::max(1u, options_.jobs);
+                      per_replay / std::max(1u, pool_.workers());
   progress_.update(
       static_cast<double>(evaluations()),
       fmt::format("eval {} (it {}), cost {:.4g}, {}, {:.2f} s/replay, rest <= {:.0f} s",

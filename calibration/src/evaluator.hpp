@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstddef>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -11,6 +12,7 @@
 #include "silotwin/calibration/dem_calibration.hpp"
 #include "silotwin/calibration/evaluation_cache.hpp"
 #include "silotwin/core/progress.hpp"
+#include "silotwin/parallel/job_pool.hpp"
 
 namespace silotwin::calib {
 
@@ -63,7 +65,7 @@ class Evaluator {
     double wall_s = 0;
     bool cached = false;
   };
-  // The replay pool: every replay through the cache, `jobs` of them at once.
+  // Every replay through the cache; those it lacks on the job pool.
   std::vector<ReplayOutcome> RunReplays(const std::vector<Replay>& replays,
                                         const std::vector<std::vector<double>>& values);
   // A point's replays turned into its residuals, counted and recorded.
@@ -75,6 +77,8 @@ class Evaluator {
   const ReplayModel& model_;
   std::vector<MeasuredTarget>& targets_;
   const CalibrationOptions& options_;
+  std::unique_ptr<parallel::JobPool> own_pool_;  // when options.pool is null
+  parallel::JobPool& pool_;
   EvaluationCache cache_;
   Progress progress_;
   std::vector<std::string> names_;

@@ -5,11 +5,11 @@
 # its executable (<build>/bin/silotwin).
 add_library(silotwin_report
   src/analysis.cpp
-  src/charts.cpp
   src/curves.cpp
   src/figures.cpp
   src/html.cpp
   src/inputs.cpp
+  src/plot.cpp
   src/sha256.cpp)
 target_include_directories(silotwin_report PUBLIC include)
 target_link_libraries(silotwin_report

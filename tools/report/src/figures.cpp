@@ -8,14 +8,13 @@
 
 #include <fmt/format.h>
 
-#include "charts.hpp"
+#include "silotwin/report/plot.hpp"
 #include "silotwin/calibration/fitted_laws.hpp"
 #include "silotwin/core/error.hpp"
 
 namespace silotwin::report {
 
 using nlohmann::json;
-using namespace charts;
 
 namespace {
 

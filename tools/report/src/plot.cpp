@@ -1,11 +1,11 @@
-#include "charts.hpp"
+#include "silotwin/report/plot.hpp"
 
 #include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
 
-namespace silotwin::report::charts {
+namespace silotwin::report {
 
 using nlohmann::json;
 
@@ -19,22 +19,6 @@ const char* const kColours[] = {"#0072B2", "#D55E00", "#009E73", "#CC79A7",
                                 "#E69F00", "#56B4E9", "#000000", "#F0E442"};
 const char* const kMarkers[] = {"circle",        "square", "diamond", "triangle-up",
                                 "triangle-down", "cross",  "x",       "star"};
-
-// Every k-th row so that at most kMaxLinePoints remain (the last row always kept).
-std::vector<std::size_t> Thin(std::vector<std::size_t> rows) {
-  if (rows.size() <= kMaxLinePoints) return rows;
-  const std::size_t stride = (rows.size() + kMaxLinePoints - 1) / kMaxLinePoints;
-  std::vector<std::size_t> out;
-  for (std::size_t k = 0; k < rows.size(); k += stride) out.push_back(rows[k]);
-  if (out.back() != rows.back()) out.push_back(rows.back());
-  return out;
-}
-
-json Axis(const std::string& title) {
-  return {{"title", {{"text", title}}}, {"showline", true},    {"mirror", true},
-          {"ticks", "outside"},         {"linecolor", "#333"}, {"gridcolor", "#e5e5e5"},
-          {"zeroline", false},          {"automargin", true}};
-}
 
 }  // namespace
 
@@ -81,6 +65,15 @@ std::vector<double> Pick(const std::vector<double>& v, const std::vector<std::si
   for (auto i : rows) out.push_back(v[i]);
   return out;
 }
+std::vector<std::size_t> Thin(std::vector<std::size_t> rows) {
+  if (rows.size() <= kMaxLinePoints) return rows;
+  const std::size_t stride = (rows.size() + kMaxLinePoints - 1) / kMaxLinePoints;
+  std::vector<std::size_t> out;
+  for (std::size_t k = 0; k < rows.size(); k += stride) out.push_back(rows[k]);
+  if (out.back() != rows.back()) out.push_back(rows.back());
+  return out;
+}
+
 json MeasuredTrace(const std::string& name, const Style& s, const std::vector<double>& x,
                    const std::vector<double>& y, const std::vector<double>& err) {
   const auto rows = FiniteRows({&x, &y});
@@ -123,6 +116,12 @@ json ReferenceLine(const std::string& name, double x0, double x1, double y, cons
           {"line", {{"color", "#555555"}, {"width", 1.5}, {"dash", dash}}}};
 }
 
+json Axis(const std::string& title) {
+  return {{"title", {{"text", title}}}, {"showline", true},    {"mirror", true},
+          {"ticks", "outside"},         {"linecolor", "#333"}, {"gridcolor", "#e5e5e5"},
+          {"zeroline", false},          {"automargin", true}};
+}
+
 json Layout(const std::string& x_title, const std::string& y_title) {
   return {{"xaxis", Axis(x_title)},
           {"yaxis", Axis(y_title)},
@@ -141,4 +140,4 @@ json Layout(const std::string& x_title, const std::string& y_title) {
           {"paper_bgcolor", "white"}};
 }
 
-}  // namespace silotwin::report::charts
+}  // namespace silotwin::report

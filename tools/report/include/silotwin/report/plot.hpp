@@ -1,8 +1,9 @@
-// The report's plotly building blocks: figures, series styles, traces and axes, so that every
-// figure of the page looks alike (report/src/figures.cpp draws them).
+// The report's plot vocabulary, shared by every page that draws with plotly (the report, a study's
+// claims): colour-blind-safe styles, traces for measured points and simulated lines, axes and
+// layout, all as the JSON plotly.js takes.
 #pragma once
 
-#include <initializer_list>
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -10,36 +11,39 @@
 
 #include "silotwin/report/report.hpp"
 
-namespace silotwin::report::charts {
+namespace silotwin::report {
 
 Figure NewFigure(std::string id, std::string section, std::string title, std::string caption);
 
-// Colour-blind-safe colours (Okabe & Ito) and marker shapes: every series gets its own pair.
+// A series' colour and marker (Okabe & Ito colours; distinct markers for grey print).
 struct Style {
   std::string colour, marker;
 };
 Style StyleOf(std::size_t series);
+
 // "#RRGGBB" -> "rgba(r,g,b,alpha)": a band in the colour of the series it belongs to.
 std::string Translucent(const std::string& hex, double alpha);
 
-// Six significant digits (a chart needs no more); non-finite -> null, a gap in the line.
+// Six significant digits; non-finite -> null (a gap).
 nlohmann::json Value(double v);
 nlohmann::json Values(const std::vector<double>& v);
 
-// The points where every one of `keep` is finite, and the values of `v` at them.
+// The rows where every one of `keep` is finite; the values of `v` at `rows`; at most a few hundred
+// rows of a long series (the last kept).
 std::vector<std::size_t> FiniteRows(std::initializer_list<const std::vector<double>*> keep);
 std::vector<double> Pick(const std::vector<double>& v, const std::vector<std::size_t>& rows);
+std::vector<std::size_t> Thin(std::vector<std::size_t> rows);
 
-// Markers with error bars (`err` may be empty): a measurement.
+// Markers with optional error bars (`err` empty: none).
 nlohmann::json MeasuredTrace(const std::string& name, const Style& s, const std::vector<double>& x,
                              const std::vector<double>& y, const std::vector<double>& err);
-// A line with open markers, thinned to a few hundred points: a simulation.
+// A line with open markers.
 nlohmann::json SimulatedTrace(const std::string& name, const Style& s, const std::vector<double>& x,
                               const std::vector<double>& y);
-// A horizontal grey line from x0 to x1 at y.
+// A horizontal line from x0 to x1 at y.
 nlohmann::json ReferenceLine(const std::string& name, double x0, double x1, double y,
                              const char* dash);
-// Axes titled, framed and gridded alike, the legend above the plot.
+nlohmann::json Axis(const std::string& title);
 nlohmann::json Layout(const std::string& x_title, const std::string& y_title);
 
-}  // namespace silotwin::report::charts
+}  // namespace silotwin::report
