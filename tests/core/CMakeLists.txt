@@ -1,4 +1,4 @@
 silotwin_add_tests(core_tests
-  SOURCES test_experiment.cpp test_timeseries.cpp test_calibration_file.cpp test_toml_reader.cpp test_fuzz_corpus.cpp
-          test_curves.cpp
+  SOURCES experiment_test.cpp timeseries_test.cpp calibration_file_test.cpp toml_reader_test.cpp
+          fuzz_corpus_test.cpp curves_test.cpp
   LIBS silotwin_core)

@@ -4,7 +4,7 @@
 // reproducers included, stays a regression test under Release and the sanitizers. A function
 // returns for an input that was loaded or refused with an InputError; anything else (another
 // exception, a trap on a broken invariant, a sanitizer report) fails the test. The experiment
-// corpus has its own, stricter replay in tests/core/test_fuzz_corpus.cpp.
+// corpus has its own, stricter replay in tests/core/fuzz_corpus_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cstdint>

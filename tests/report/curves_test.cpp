@@ -1,5 +1,5 @@
 // Crossing times and the Q comparison, against values worked out by hand (the cells, the flowing
-// part and the repeats' statistics they build on are core's: tests/core/test_curves.cpp).
+// part and the repeats' statistics they build on are core's: tests/core/curves_test.cpp).
 #include "silotwin/report/curves.hpp"
 
 #include <cmath>
