@@ -1,4 +1,4 @@
-// The anchor scene of ../shared/anchors/liggghts (in.discharge) in silotwin: a settled packing in a
+// The anchor scene of bench/dem/liggghts (in.discharge) in silotwin: a settled packing in a
 // 20 mm silo discharging through a 6 mm orifice; Hertz with tangential history, Y = 70 MPa, nu =
 // 0.25, e = 0.95, mu = 0.5 (walls alike), dt = 2e-6 s, skin 0.3 mm. Grains below the box floor (z <
 // -5 mm, where LIGGGHTS loses them) are removed every 100 steps, like LIGGGHTS' lost atoms. Prints

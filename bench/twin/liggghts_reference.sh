@@ -1,5 +1,5 @@
 #!/bin/bash
-# Runs the LIGGGHTS anchor scene (../shared/anchors/liggghts/: 20 mm silo, 15,000 grains of 1 mm,
+# Runs the LIGGGHTS anchor scene (bench/dem/liggghts/: 20 mm silo, 15,000 grains of 1 mm,
 # mu = 0.5, rho = 2500, Y = 70 MPa, e = 0.95, dt = 2e-6 s) and writes what silotwin's tests compare with,
 # without running LIGGGHTS themselves:
 #   tests/twin/golden/liggghts_dis_D6.csv            unforced discharge through 6 mm, 0.3 s
@@ -8,8 +8,7 @@
 # usage: bench/twin/liggghts_reference.sh [ANCHOR_DIR] [WORK_DIR]     (about 25 min on one core)
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/../.." && pwd)
-anchor=${1:-$repo/../shared/anchors/liggghts}
-[ -d "$anchor" ] || anchor=/work/shared/anchors/liggghts
+anchor=${1:-$repo/bench/dem/liggghts}
 work=${2:-$repo/build-liggghts-reference}
 mkdir -p "$work" && cd "$work"
 cp "$anchor"/* . && chmod u+w ./*
@@ -22,7 +21,7 @@ liggghts -in in.discharge -var D 6 -var tag dis_D6 -var nseg 15 -log logs/dis_D6
 liggghts -in in.export_packing -var rst settle_mu0.5_rho2500 -log logs/export.log > /dev/null
 cp csv/dis_D6.csv "$repo/tests/twin/golden/liggghts_dis_D6.csv"
 {
-  echo "# LIGGGHTS 3.8 settled packing of the anchor scene (../shared/anchors/liggghts/in.settle: 15,000 grains,"
+  echo "# LIGGGHTS 3.8 settled packing of the anchor scene (bench/dem/liggghts/in.settle: 15,000 grains,"
   echo "# d = 1 mm, rho = 2500, mu = 0.5, Ds = 20 mm, plug at z = 0), exported by bench/twin/liggghts_reference.sh"
   echo "# x y z r in metres"
   tail -n +10 csv/settle_mu0.5_rho2500.xyzr.dump | sed 's/ *$//'
