@@ -111,12 +111,17 @@ struct PistonTracker::State {
   // overweight on it does.
   // The first pass registers with one gain and offset (robust: an occluder's edges cannot pull
   // a free level); the refinement frees the levels where the frames show they need it.
-  bool free_levels = false;
+  struct Model {
+    bool levels = false, tilt = false;
+  } model;
   void SetFaces() {
-    piston_params.bottom_face = free_levels ? bottom : kNaN;
-    piston_params.top_face = free_levels && e.piston.overweight_g <= 0 ? top : kNaN;
+    RegistrationParams& p = piston_params;
+    p.top_face = top, p.bottom_face = bottom;
+    const bool bare = e.piston.overweight_g <= 0;  // else the overweight is above the top face
+    p.free_bottom_level = model.levels;
+    p.free_top_level = model.levels && bare;
+    p.gain_tilt = model.tilt;
   }
-  bool model_levels = false, model_tilt = false;  // the model chosen (ChooseModel)
   void ChooseModel();
   scene::PistonGuess FindScene(const cv::Mat& ideal, const std::vector<scene::Segment>& segs);
   void FindFaces(const scene::PistonGuess& guess);
@@ -361,7 +366,7 @@ double PistonTracker::State::FitExposure() {
     for (std::size_t i = 0; i < regs.size(); ++i)
       if (i % 3 != 0) regs[i].reset();
     auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win, 0.25,
-                                              nullptr, nullptr, &blur);
+                                              nullptr, nullptr, blur, piston_params);
     if (!stacked) break;
     refinement::Reregister(*stacked, piston_win, piston_profiles, regs, blur, piston_params);
     double cost = 0;
@@ -391,7 +396,7 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
     piston_blur = refinement::MotionBlur(piston_regs, exposure);
     auto stack = [&](double sp) {
       return refinement::StackReference(piston_profiles, piston_regs, piston_ref, piston_win, sp,
-                                        &ref_samples, &ref_origin, &piston_blur);
+                                        &ref_samples, &ref_origin, piston_blur, piston_params);
     };
     auto stacked = stack(spacing);
     if (!stacked && pass == 0) stacked = stack(spacing = 2 * kSpacing);
@@ -404,8 +409,9 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
     refinement::RepairOutliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur,
                                piston_params);
     if (base_in_view && opt.track_base) {
-      if (auto sb = refinement::StackReference(base_profiles, base_regs, base_ref, base_win,
-                                               kSpacing, nullptr, nullptr)) {
+      if (auto sb =
+              refinement::StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing,
+                                         nullptr, nullptr, no_blur, opt.registration)) {
         base_ref = *sb;
         refinement::Reregister(base_ref, base_win, base_profiles, base_regs, no_blur,
                                opt.registration);
@@ -415,13 +421,21 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
   return refined;
 }
 
-// Faces on the super-resolved reference: a blurred step plus a line fitted around each, with the
-// plateau noise of the stacked reference over the edge's slope as the standard error.
+// Faces on the super-resolved reference, each a blurred step plus a line fitted to the rows
+// outside the piston (3.5 rows beyond the face) and only the face's first row inside it: the
+// piston's interior beside a face is not the face (under the top face, lit from above through the
+// empty tube, the acrylic glows in a bright rim that a symmetric step fit takes for part of the
+// step: 0.1 px high on the independent renderer's videos, 0.15 % of the scale). One optics images
+// both faces, and a feature beside a face can only widen its fitted step, so both take the blur
+// of the sharper face's symmetric fit. The standard error: the plateau noise of the stacked
+// reference over the edge's contrast.
 void PistonTracker::State::LocateFaces(const std::vector<double>& ref_samples, double ref_origin,
                                        double spacing) {
-  double blur_top = 0, blur_bottom = 0;
-  auto face = [&](double at, double& sigma) {
-    const double pos = FitBlurredEdge(piston_ref, at, 3.5, at == bottom ? &blur_bottom : &blur_top);
+  constexpr double kOutside = 3.5, kInside = 1.0;
+  const double blur = std::min(FittedEdgeBlur(piston_ref, top, kOutside),
+                               FittedEdgeBlur(piston_ref, bottom, kOutside));
+  if (!std::isfinite(blur)) return;
+  auto standard_error = [&](double at) {
     const int c = static_cast<int>(std::lround((at - ref_origin) / spacing));
     const int w = static_cast<int>(2.0 / spacing);
     const double noise = ProfileNoise(ref_samples, c + w, c + 3 * w);
@@ -429,15 +443,21 @@ void PistonTracker::State::LocateFaces(const std::vector<double>& ref_samples, d
     const auto hi =
         static_cast<std::size_t>(std::min<int>(static_cast<int>(ref_samples.size()) - 1, c + w));
     const double contrast = std::abs(ref_samples[hi] - ref_samples[lo]);
-    sigma = contrast > 0 ? noise / contrast : 0.0;
-    return pos;
+    return contrast > 0 ? noise / contrast : 0.0;
   };
-  double bs = 0, ts = 0;
-  const double b = face(bottom, bs), t = face(top, ts);
+  // the symmetric fit first (it searches two rows either side: the first pass's faces come from
+  // one frame's whole rows), then the one-sided fit within a row of it
+  auto near = [&](double at) {
+    const double c = FitBlurredEdge(piston_ref, at, kOutside);
+    return std::isfinite(c) ? c : at;
+  };
+  const double t = FitEdgeOutside(piston_ref, near(top), kOutside, kInside, blur);
+  const double b = FitEdgeOutside(piston_ref, near(bottom), kOutside, kOutside, blur);
   if (!std::isfinite(b) || !std::isfinite(t)) return;
-  bottom = b, top = t, bottom_sigma = bs, top_sigma = ts;
+  bottom = b, top = t;
+  bottom_sigma = standard_error(b), top_sigma = standard_error(t);
+  piston_params.face_sigma = blur;
   SetFaces();
-  piston_params.face_sigma = 0.5 * (blur_top + blur_bottom);
 }
 
 void PistonTracker::State::Calibrate() {
@@ -461,14 +481,17 @@ void PistonTracker::State::Calibrate() {
 // reference at its registration; NaN if it has none there.
 double PistonTracker::State::FaceResidual(std::size_t i, double face) const {
   const Registration& reg = *piston_regs[i];
-  const BoxBlur box(piston_blur.empty() ? 0.0 : piston_blur[i]);
+  RegistrationParams params = piston_params;
+  params.blur_rows = piston_blur.empty() ? 0.0 : piston_blur[i];
   const StoredProfile& p = piston_profiles[i];
   double sum = 0;
   int n = 0;
   for (std::size_t k = 0; k < p.values.size(); ++k) {
     const double x = p.origin + static_cast<double>(k) - reg.shift;
     if (std::abs(x - face) > 1.5 || !std::isfinite(p.values[k])) continue;
-    sum += std::abs(p.values[k] - (reg.gain * box.Value(piston_ref, x) + reg.offset));
+    const double y = p.origin + static_cast<double>(k);
+    sum += std::abs(p.values[k] -
+                    ModelValue(piston_ref, piston_win.first, piston_win.last, reg, params, y));
     ++n;
   }
   return n > 0 ? sum / n : kNaN;
@@ -538,39 +561,36 @@ void PistonTracker::State::ChooseModel() {
   // Each model after one refinement pass of its own (a super-resolved reference from its shifts,
   // every frame registered again): the first pass's reference is one noisy frame, whose noise
   // would decide instead of the model.
-  auto trial = [&](bool levels, bool tilt, Registrations& regs) {
-    free_levels = levels;
+  auto trial = [&](Model m, Registrations& regs) {
+    model = m;
     SetFaces();
-    piston_params.gain_tilt = tilt;
     refinement::Reregister(piston_ref, piston_win, piston_profiles, regs, piston_blur,
                            piston_params);
-    const auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win,
-                                                    0.25, nullptr, nullptr, &piston_blur);
+    const auto stacked =
+        refinement::StackReference(piston_profiles, regs, piston_ref, piston_win, 0.25, nullptr,
+                                   nullptr, piston_blur, piston_params);
     if (!stacked) return jitter(regs);
     Registrations again = regs;
     refinement::Reregister(*stacked, piston_win, piston_profiles, again, piston_blur,
                            piston_params);
     return jitter(again);
   };
-  struct Candidate {
-    bool levels, tilt;
-  };
   double best = std::numeric_limits<double>::infinity();
   Registrations chosen;
-  for (const Candidate c : {Candidate{false, false}, {false, true}, {true, true}}) {
+  Model best_model;
+  for (const Model c : {Model{false, false}, Model{false, true}, Model{true, true}}) {
     Registrations regs = piston_regs;
-    if (const double j = trial(c.levels, c.tilt, regs); j < best) {
+    if (const double j = trial(c, regs); j < best) {
       best = j;
       chosen = std::move(regs);
-      model_levels = c.levels, model_tilt = c.tilt;
+      best_model = c;
     }
   }
   piston_regs = std::move(chosen);
-  free_levels = model_levels;
+  model = best_model;
   SetFaces();
-  piston_params.gain_tilt = model_tilt;
-  result.model = model_levels ? "free levels beyond the faces, gain tilt"
-                              : (model_tilt ? "gain tilt" : "one gain and offset");
+  result.model = model.levels ? "free levels beyond the faces, gain tilt"
+                              : (model.tilt ? "gain tilt" : "one gain and offset");
 }
 
 void PistonTracker::Refine() {

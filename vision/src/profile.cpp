@@ -320,38 +320,62 @@ struct RegistrationProblem {
   }
 };
 
-// The terms of the registration model besides a R(y - d) + b (RegistrationParams): the share of
-// the row at reference row x beyond each face (whose level is free), with its slope, and the
-// row's place in the window (-1/2 .. 1/2) for the gain tilt.
-class WindowTerms {
+// The registration model of one row (RegistrationParams): at ideal image row y, reference row
+// x = y - d,
+//   m = (a + t u) R(x) + b + c_t U_top(x) + c_b U_bot(x),
+// R the reference (averaged over the frame's motion blur), U_top / U_bot the share of the row
+// beyond the top / bottom face (a blurred pixel step), u the row's place in the window (-1/2 .. 1/2) and t the gain tilt. c_t, c_b and t are zero unless
+// fitted.
+class WindowModel {
  public:
-  WindowTerms(const RegistrationParams& p, double first, double last)
-      : top_(p.top_face),
+  // the coefficients: d, a, b, c_t, c_b, t
+  static constexpr int kParams = 6;
+  using Coefficients = cv::Vec<double, kParams>;
+
+  WindowModel(const CubicSpline* reference, double first, double last, const RegistrationParams& p)
+      : reference_(reference),
+        blur_(p.blur_rows),
+        top_(p.top_face),
         bottom_(p.bottom_face),
         sigma_(std::hypot(p.face_sigma, p.blur_rows / std::sqrt(12.0))),
         centre_(0.5 * (first + last)),
         span_(last - first) {}
-  bool free_levels() const { return std::isfinite(top_) || std::isfinite(bottom_); }
-  double beyond_top(double x) const {
-    return std::isfinite(top_) ? PixelBlurredStep(top_ - x, sigma_) : 0.0;
+
+  static Coefficients Of(const Registration& r) {
+    return {r.shift, r.gain, r.offset, r.level_top, r.level_bottom, r.tilt};
   }
-  double beyond_bottom(double x) const {
-    return std::isfinite(bottom_) ? PixelBlurredStep(x - bottom_, sigma_) : 0.0;
+  // m at image row y; J (optional): dm/dx (= -dm/dd) and dm/d(a, b, c_t, c_b, t)
+  double Value(const Coefficients& c, double y, double* J = nullptr) const {
+    const double x = y - c[0];
+    const double ut = Beyond(top_ - x), ub = Beyond(x - bottom_);
+    const double u = (x - centre_) / span_, gain = c[1] + c[5] * u;
+    const double body = blur_.Value(*reference_, x);
+    if (J) {
+      J[0] = gain * blur_.Derivative(*reference_, x) + c[5] * body / span_ -
+             c[3] * Slope(top_ - x) + c[4] * Slope(x - bottom_);
+      J[1] = body, J[2] = 1, J[3] = ut, J[4] = ub, J[5] = u * body;
+    }
+    return gain * body + c[2] + c[3] * ut + c[4] * ub;
   }
-  double beyond_top_slope(double x) const {
-    return std::isfinite(top_) ? -StepSlope(top_ - x) : 0.0;
+  // the inverse for R(x): an observed v at row y in the reference's terms
+  double ToReference(const Coefficients& c, double y, double v) const {
+    const double x = y - c[0];
+    const double ut = Beyond(top_ - x), ub = Beyond(x - bottom_);
+    const double gain = c[1] + c[5] * (x - centre_) / span_;
+    return (v - c[2] - c[3] * ut - c[4] * ub) / gain;
   }
-  double beyond_bottom_slope(double x) const {
-    return std::isfinite(bottom_) ? StepSlope(x - bottom_) : 0.0;
-  }
-  double place(double x) const { return (x - centre_) / span_; }
 
  private:
-  // d/dt of PixelBlurredStep(t, sigma): the blurred step's value at the pixel's two ends
-  double StepSlope(double t) const {
+  // the share of a row whose centre is t rows beyond a face (0 for an unknown face), and its
+  // slope: the blurred step's value at the pixel's two ends
+  double Beyond(double t) const { return std::isfinite(t) ? PixelBlurredStep(t, sigma_) : 0.0; }
+  double Slope(double t) const {
+    if (!std::isfinite(t)) return 0.0;
     const double k = 1 / (sigma_ * std::sqrt(2.0));
     return 0.5 * (std::erfc(-(t + 0.5) * k) - std::erfc(-(t - 0.5) * k));
   }
+  const CubicSpline* reference_;
+  BoxBlur blur_;
   double top_, bottom_, sigma_, centre_, span_;
 };
 
@@ -445,8 +469,6 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   const RegistrationProblem pr{reference, ref_first,      ref_last,
                                current,   current_origin, BoxBlur(params.blur_rows)};
   auto cur = [&](int k) { return pr.cur(k); };
-  auto ref_value = [&](double x) { return pr.ref_value(x); };
-  auto ref_slope = [&](double x) { return pr.ref_slope(x); };
   auto rows_for = [&](double d, int& k0, int& k1) { pr.rows_for(d, k0, k1); };
   const double span = pr.span();
   // 1) the start: the best normalised cross-correlation near the prediction, or (no search) gain
@@ -458,37 +480,24 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   const double best_d = start->d, best_gain = start->gain, best_offset = start->offset;
   const double correlation = start->correlation;
 
-  // 2) Gauss-Newton on (d, a, b) -- and the levels beyond the faces, ct and cb, where they are
-  // free -- with Tukey reweighting (IRLS).
-  const WindowTerms terms(params, ref_first, ref_last);
-  const bool free_levels = terms.free_levels();
-  auto beyond_top = [&](double x) { return terms.beyond_top(x); };
-  auto beyond_bottom = [&](double x) { return terms.beyond_bottom(x); };
-  auto beyond_top_slope = [&](double x) { return terms.beyond_top_slope(x); };
-  auto beyond_bottom_slope = [&](double x) { return terms.beyond_bottom_slope(x); };
-  auto place = [&](double x) { return terms.place(x); };
-  // d, a, b, ct, cb and t, the gain tilt: a + t u across the window (vignetting, a lamp to one
-  // side)
-  constexpr int kParams = 6;
-  double ct = 0, cb = 0, tilt = 0;
+  // 2) Gauss-Newton on (d, a, b) -- and the levels beyond the faces and the gain tilt where they
+  // are fitted -- with Tukey reweighting (IRLS).
+  const WindowModel model(&reference, ref_first, ref_last, params);
+  constexpr int kParams = WindowModel::kParams;
+  const bool fitted_term[kParams] = {
+      true, true, true, params.free_top_level, params.free_bottom_level, params.gain_tilt};
+  WindowModel::Coefficients coef(best_d, best_gain, best_offset, 0, 0, 0);
   Registration r;
-  r.shift = best_d;
-  r.gain = best_gain;
-  r.offset = best_offset;
   r.correlation = correlation;
   std::vector<double> res;
   double scale = 0;
   for (int it = 0; it < params.max_iterations; ++it) {
     int k0, k1;
-    rows_for(r.shift, k0, k1);
+    rows_for(coef[0], k0, k1);
     if (k1 - k0 < 0.6 * span) return std::nullopt;
     res.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
-    for (int k = k0; k <= k1; ++k) {
-      const double x = current_origin + k - r.shift;
-      double m = (r.gain + tilt * place(x)) * ref_value(x) + r.offset;
-      if (free_levels) m += ct * beyond_top(x) + cb * beyond_bottom(x);
-      res[static_cast<std::size_t>(k - k0)] = cur(k) - m;
-    }
+    for (int k = k0; k <= k1; ++k)
+      res[static_cast<std::size_t>(k - k0)] = cur(k) - model.Value(coef, current_origin + k);
     // robust scale: 1.4826 MAD of the residuals (recomputed every iteration, floored)
     std::vector<double> absr;
     for (double v : res)
@@ -511,19 +520,13 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       if (std::abs(u) >= 1) continue;
       const double w = (1 - u * u) * (1 - u * u);
       ++inliers;
-      const double x = current_origin + k - r.shift;
-      double J[kParams] = {(r.gain + tilt * place(x)) * ref_slope(x), ref_value(x), 1.0, 0, 0, 0};
-      if (free_levels) {
-        J[0] += ct * beyond_top_slope(x) + cb * beyond_bottom_slope(x);
-        J[3] = beyond_top(x), J[4] = beyond_bottom(x);
-      }
-      if (params.gain_tilt) {
-        J[0] += tilt * ref_value(x) / span;
-        J[5] = place(x) * ref_value(x);
-      }
+      double J[kParams];
+      model.Value(coef, current_origin + k, J);
       for (int i = 0; i < kParams; ++i) {
+        if (!fitted_term[i]) continue;
         g[i] += w * J[i] * e;
-        for (int j = 0; j < kParams; ++j) A(i, j) += w * J[i] * J[j];
+        for (int j = 0; j < kParams; ++j)
+          if (fitted_term[j]) A(i, j) += w * J[i] * J[j];
       }
       wsum += w, wres2 += w * e * e;
     }
@@ -537,14 +540,9 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
         ++fitted;
     cv::Vec<double, kParams> step;
     if (!cv::solve(A, g, step, cv::DECOMP_CHOLESKY)) return std::nullopt;
-    // residual e = P - ((a + t u) R(y - d) + b + ct Ut + cb Ub): de/dd = (a + t u) R' + t R / span
-    // + ct Ut' + cb Ub', de/da = -R, de/db = -1, de/dc = -U, de/dt = -u R
-    r.shift -= step[0];
-    r.gain += step[1];
-    r.offset += step[2];
-    ct += step[3];
-    cb += step[4];
-    tilt += step[5];
+    // J[0] is dm/dx = -dm/dd: the shift moves against its step
+    step[0] = -step[0];
+    coef += step;
     r.iterations = it + 1;
     const double sigma2 = wres2 / std::max(1.0, wsum - fitted);
     const cv::Matx<double, kParams, kParams> cov = A.inv(cv::DECOMP_CHOLESKY) * sigma2;
@@ -556,7 +554,19 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
     // 1e-4 row: two orders below the accuracy sought; more iterations only cost time
     if (std::abs(step[0]) < 1e-4 && it > 2) break;
   }
+  r.shift = coef[0], r.gain = coef[1], r.offset = coef[2];
+  r.level_top = coef[3], r.level_bottom = coef[4], r.tilt = coef[5];
   return r;
+}
+
+double ModelValue(const CubicSpline& reference, double ref_first, double ref_last,
+                  const Registration& r, const RegistrationParams& params, double y) {
+  return WindowModel(&reference, ref_first, ref_last, params).Value(WindowModel::Of(r), y);
+}
+
+double ToReference(double ref_first, double ref_last, const Registration& r,
+                   const RegistrationParams& params, double y, double v) {
+  return WindowModel(nullptr, ref_first, ref_last, params).ToReference(WindowModel::Of(r), y, v);
 }
 
 // For an area-sampled profile S integrated over pixels, sum_k (k + 1/2)(P[k+1] - P[k]) over a
@@ -656,35 +666,55 @@ double PixelBlurredStep(double t, double sigma) {
 
 double FitBlurredEdge(const CubicSpline& profile, double near, double half_width,
                       double* sigma_out) {
-  constexpr double kStep = 0.1;  // samples of the continuous profile, rows
-  std::vector<double> xs, vs;
-  for (double x = near - half_width; x <= near + half_width + 1e-9; x += kStep) {
-    xs.push_back(x - near);
-    vs.push_back(profile.value(x));
+  const double sigma = FittedEdgeBlur(profile, near, half_width);
+  if (sigma_out) *sigma_out = std::isfinite(sigma) ? sigma : 0.0;
+  return std::isfinite(sigma) ? FitEdgeOutside(profile, near, half_width, half_width, sigma)
+                              : std::numeric_limits<double>::quiet_NaN();
+}
+
+namespace {
+
+// Sum of squared residuals of the best line plus blurred pixel step with its edge at c (rows
+// from `near`) to the samples (xs from `near`, vs); variable projection: the linear part in
+// closed form.
+double StepMisfit(const std::vector<double>& xs, const std::vector<double>& vs, double c,
+                  double sigma) {
+  cv::Matx33d M = cv::Matx33d::zeros();
+  cv::Vec3d g(0, 0, 0);
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    const cv::Vec3d f(1.0, xs[i], PixelBlurredStep(xs[i] - c, sigma));
+    M += f * f.t();
+    g += f * vs[i];
   }
-  // Variable projection: for each (c, sigma) the linear part (A, B, C) in closed form.
-  auto sse = [&](double c, double sigma) {
-    cv::Matx33d M = cv::Matx33d::zeros();
-    cv::Vec3d g(0, 0, 0);
-    for (std::size_t i = 0; i < xs.size(); ++i) {
-      const cv::Vec3d f(1.0, xs[i], PixelBlurredStep(xs[i] - c, sigma));
-      M += f * f.t();
-      g += f * vs[i];
-    }
-    cv::Vec3d p;
-    if (!cv::solve(M, g, p, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::infinity();
-    double s = 0;
-    for (std::size_t i = 0; i < xs.size(); ++i) {
-      const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * PixelBlurredStep(xs[i] - c, sigma));
-      s += r * r;
-    }
-    return s;
-  };
+  cv::Vec3d p;
+  if (!cv::solve(M, g, p, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::infinity();
+  double s = 0;
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    const double r = vs[i] - (p[0] + p[1] * xs[i] + p[2] * PixelBlurredStep(xs[i] - c, sigma));
+    s += r * r;
+  }
+  return s;
+}
+
+void SampleAround(const CubicSpline& profile, double near, double before, double after,
+                  std::vector<double>& xs, std::vector<double>& vs) {
+  constexpr double kStep = 0.1;  // samples of the continuous profile, rows
+  for (double x = -before; x <= after + 1e-9; x += kStep) {
+    xs.push_back(x);
+    vs.push_back(profile.value(near + x));
+  }
+}
+
+}  // namespace
+
+double FittedEdgeBlur(const CubicSpline& profile, double near, double half_width) {
+  std::vector<double> xs, vs;
+  SampleAround(profile, near, half_width, half_width, xs, vs);
   const double reach = half_width - 1.5;
   double best = std::numeric_limits<double>::infinity(), bc = 0, bs = 0;
   for (double c = -reach; c <= reach + 1e-9; c += 0.05)
     for (double sigma = 0; sigma <= 3.0 + 1e-9; sigma += 0.25)
-      if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma;
+      if (const double v = StepMisfit(xs, vs, c, sigma); v < best) best = v, bc = c, bs = sigma;
   // Refinement: shrinking pattern search around the grid minimum.
   for (double dc = 0.025, ds = 0.12; dc > 1e-4; dc *= 0.5, ds *= 0.5) {
     bool moved = true;
@@ -693,12 +723,33 @@ double FitBlurredEdge(const CubicSpline& profile, double near, double half_width
       for (auto [c, sigma] :
            {std::pair{bc + dc, bs}, {bc - dc, bs}, {bc, bs + ds}, {bc, bs - ds}}) {
         if (sigma < 0) continue;
-        if (const double v = sse(c, sigma); v < best) best = v, bc = c, bs = sigma, moved = true;
+        if (const double v = StepMisfit(xs, vs, c, sigma); v < best)
+          best = v, bc = c, bs = sigma, moved = true;
       }
     }
   }
   if (std::abs(bc) >= reach - 1e-6) return std::numeric_limits<double>::quiet_NaN();
-  if (sigma_out) *sigma_out = bs;
+  return bs;
+}
+
+double FitEdgeOutside(const CubicSpline& profile, double near, double before, double after,
+                      double sigma) {
+  std::vector<double> xs, vs;
+  SampleAround(profile, near, before, after, xs, vs);
+  // the edge within a row of `near` (the faces are known to a row before they are fitted), and
+  // clear of the samples' ends
+  const double lo = std::max(-1.0, -before + 0.5), hi = std::min(1.0, after - 0.5);
+  double best = std::numeric_limits<double>::infinity(), bc = 0;
+  for (double c = lo; c <= hi + 1e-9; c += 0.05)
+    if (const double v = StepMisfit(xs, vs, c, sigma); v < best) best = v, bc = c;
+  for (double dc = 0.025; dc > 1e-4; dc *= 0.5)
+    for (bool moved = true; moved;) {
+      moved = false;
+      for (double c : {bc - dc, bc + dc})
+        if (const double v = StepMisfit(xs, vs, c, sigma); c >= lo && c <= hi && v < best)
+          best = v, bc = c, moved = true;
+    }
+  if (bc <= lo + 1e-6 || bc >= hi - 1e-6) return std::numeric_limits<double>::quiet_NaN();
   return near + bc;
 }
 

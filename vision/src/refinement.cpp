@@ -16,7 +16,8 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
                                           const Registrations& regs,
                                           const CubicSpline& old_reference, Window w,
                                           double spacing, std::vector<double>* samples_out,
-                                          double* origin_out, const std::vector<double>* blur) {
+                                          double* origin_out, const std::vector<double>& blur,
+                                          const RegistrationParams& params) {
   // The window the registration reads, plus half a row for the spline's support.
   const double lo = w.first - 0.5, hi = w.last + 0.5;
   if (!(hi > lo)) return std::nullopt;
@@ -25,28 +26,29 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
   for (std::size_t f = 0; f < profiles.size(); ++f) {
     if (!regs[f]) continue;
     const Registration& r = *regs[f];
-    const double blur_rows = blur ? (*blur)[f] : 0.0;
-    const BoxBlur box(blur_rows);
+    RegistrationParams p = params;
+    p.blur_rows = blur[f];
     const double tol = std::max(6.0 * r.residual_rms, 0.05);  // drops occluded rows only
     for (std::size_t k = 0; k < profiles[f].values.size(); ++k) {
       const double v = profiles[f].values[k];
       if (!std::isfinite(v)) continue;
       const double x = profiles[f].origin + static_cast<double>(k) - r.shift;
       if (x < lo || x > hi) continue;
-      if (std::abs(v - (r.gain * box.Value(old_reference, x) + r.offset)) > tol) continue;
+      const double y = profiles[f].origin + static_cast<double>(k);
+      if (std::abs(v - ModelValue(old_reference, w.first, w.last, r, p, y)) > tol) continue;
       const int b = static_cast<int>(std::lround((x - lo) / spacing));
       if (b < 0 || b >= bins) continue;
       count[static_cast<std::size_t>(b)] += 1;
       xs.push_back(x);
-      vs.push_back((v - r.offset) / r.gain);
-      ls.push_back(blur_rows);
+      vs.push_back(ToReference(w.first, w.last, r, p, y, v));
+      ls.push_back(p.blur_rows);
     }
   }
   // A piston that never moved leaves three bins in four empty; a few thin bins (rows dropped
   // where a face passed behind an occluder, or blurred faces) the smoothing term bridges.
   const auto thin = std::count_if(count.begin(), count.end(), [](double c) { return c < 2; });
   if (thin > bins / 10) return std::nullopt;
-  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing, 1e-3, blur ? &ls : nullptr);
+  CubicSpline fit = FitCubicSpline(xs, vs, lo, hi, spacing, 1e-3, &ls);
   if (samples_out) {
     samples_out->resize(static_cast<std::size_t>(bins));
     for (int b = 0; b < bins; ++b)

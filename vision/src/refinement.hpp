@@ -37,8 +37,8 @@ void InParallel(std::size_t n, const Body& body) {
   helper.join();
 }
 
-// Super-resolved reference: every frame's rows at their registered positions, normalised by gain
-// and offset, fitted by a least-squares B-spline with knots `spacing` rows apart (FitCubicSpline).
+// Super-resolved reference: every frame's rows at their registered positions, in the reference's
+// terms (ToReference: the frame's gain, offset, levels and tilt taken out), fitted by a least-squares B-spline with knots `spacing` rows apart (FitCubicSpline).
 // Rows far from the previous fit (an occluder) are left out. Empty if more than a tenth of the
 // knot intervals get fewer than two samples (the piston did not cross enough sub-pixel phases).
 // `samples_out` / `origin_out` (optional): the fit sampled at its knots.
@@ -46,8 +46,8 @@ std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& prof
                                           const Registrations& regs,
                                           const CubicSpline& old_reference, Window w,
                                           double spacing, std::vector<double>* samples_out,
-                                          double* origin_out,
-                                          const std::vector<double>* blur = nullptr);
+                                          double* origin_out, const std::vector<double>& blur,
+                                          const RegistrationParams& params);
 
 // Every registered frame again from its own shift, against `ref` (on two threads).
 void Reregister(const CubicSpline& ref, Window w, const std::vector<StoredProfile>& ps,

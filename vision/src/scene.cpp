@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <cstdlib>
 
 #include <opencv2/imgproc.hpp>
@@ -138,14 +137,6 @@ std::optional<PistonGuess> FindPistonBlock(const std::vector<Segment>& segments,
       // the faces' contrast first: a piston stands out of its surroundings
       pairs.push_back({a, b, axis, width, std::min(a.strength, b.strength) * std::sqrt(overlap)});
     }
-  if (std::getenv("SILOTWIN_DEBUG_SCENE")) {
-    for (const Segment& s : segments)
-      std::fprintf(stderr, "segment row %d x %d..%d strength %.3f\n", s.row, s.x0, s.x1,
-                   s.strength);
-    for (const PistonGuess& g : pairs)
-      std::fprintf(stderr, "pair %d %d axis %.1f width %.1f score %.3f\n", g.top.row, g.bottom.row,
-                   g.axis_x, g.width_px, g.score);
-  }
   if (pairs.empty()) return std::nullopt;
   const double best = std::max_element(pairs.begin(), pairs.end(), [](auto& x, auto& y) {
                         return x.score < y.score;
@@ -210,10 +201,6 @@ std::optional<BaseEdge> FindBasePlate(const cv::Mat& ideal, const std::vector<Se
     if (s.length() < 1.1 * piston.width_px) continue;
     if (!(s.x0 < piston.axis_x && piston.axis_x < s.x1)) continue;
     if (!fallback || s.row < fallback->row) fallback = &s;
-    if (std::getenv("SILOTWIN_DEBUG_SCENE"))
-      std::fprintf(stderr, "base candidate %d: above %.4f below %.4f column %.4f\n", s.row,
-                   Texture(ideal, s.row - 6, s.row, bx0, bx1),
-                   Texture(ideal, s.row + 2, s.row + 8, bx0, bx1), column);
     // the column's grains reach the plate; a clamp's lower edge or the plate's own lower edge
     // have no grains above them
     const double above = Texture(ideal, s.row - 6, s.row, bx0, bx1);

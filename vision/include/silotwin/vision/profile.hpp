@@ -102,6 +102,9 @@ class BoxBlur {
 struct Registration {
   double shift = 0;  // d: the current profile is the reference moved by d rows
   double gain = 1, offset = 0;
+  // the other terms of the model (RegistrationParams): the free levels beyond the faces and the
+  // gain tilt, zero where not fitted
+  double level_top = 0, level_bottom = 0, tilt = 0;
   double shift_sigma = 0;   // standard error of d from the residuals
   double residual_rms = 0;  // of the inlier rows, intensity units
   double inlier_fraction = 0;
@@ -120,18 +123,28 @@ struct RegistrationParams {
   double blur_rows = 0;       // motion blur of this frame: box length in rows (see BoxBlur)
   double noise_floor = 0.01;  // least robust scale (intensity 0..1), ~2.5 8-bit levels: keeps
                               // interpolation error at sharp faces from counting as outliers
-  // Free levels beyond the faces: what lies above the piston's top face (the empty tube, the
-  // background seen through it) and below its bottom face (the column, its grains rearranging)
-  // does not move with the piston, so each gets its own additive level, entering every row by
-  // the share of the row beyond that face (PixelBlurredStep of width face_sigma). Reference rows
-  // of the faces; NaN: off (one gain and offset for the whole window).
+  // The piston's faces (reference rows; NaN: unknown). What lies above the top face (the empty
+  // tube, the background seen through it) and below the bottom face (the column, its grains
+  // rearranging) does not move with the piston; each part enters a row by the share of the row
+  // beyond that face (PixelBlurredStep of width face_sigma).
   double top_face = std::numeric_limits<double>::quiet_NaN();
   double bottom_face = std::numeric_limits<double>::quiet_NaN();
   double face_sigma = 0.7;  // rows
+  // A free additive level beyond a face (the column's brightness changing as grains rearrange).
+  bool free_top_level = false, free_bottom_level = false;
   // A gain that changes linearly across the window (vignetting, light from one side): the
   // piston's brightness then depends on where it is, which one gain cannot follow.
   bool gain_tilt = false;
 };
+
+// The registration model at ideal image row y for registration r of a frame over the reference
+// rows [ref_first, ref_last] (see Register), and an observed value v at row y in the reference's
+// terms: v with that frame's gain, offset, levels and tilt taken out (what the
+// super-resolved reference is fitted to).
+double ModelValue(const CubicSpline& reference, double ref_first, double ref_last,
+                  const Registration& r, const RegistrationParams& params, double y);
+double ToReference(double ref_first, double ref_last, const Registration& r,
+                   const RegistrationParams& params, double y, double v);
 
 // Registers `current` (samples at rows current_origin + k) to the reference over the reference
 // rows [ref_first, ref_last] (the piston window), starting from the predicted shift. Returns
@@ -162,6 +175,18 @@ double EdgeMidCrossing(const std::vector<double>& samples, double origin, double
 // best fit puts the edge at the border of the search. `sigma_out`: the fitted blur.
 double FitBlurredEdge(const CubicSpline& profile, double near, double half_width = 3.5,
                       double* sigma_out = nullptr);
+
+// The blur (sigma, rows) of the step that FitBlurredEdge fits around `near`; NaN where that fit
+// puts the edge at the border of its search.
+double FittedEdgeBlur(const CubicSpline& profile, double near, double half_width = 3.5);
+
+// The edge near `near` fitted as a line plus an area-sampled step of the given blur over
+// [near - before, near + after], the edge within a row of `near`: with a short side the fit reads
+// the edge from the other side and the step's first row, so a feature beside the edge on the
+// short side (a bright rim inside a piston under its lit top face) is not taken for part of the
+// step. NaN if the best edge is at the border of the search.
+double FitEdgeOutside(const CubicSpline& profile, double near, double before, double after,
+                      double sigma);
 
 // Pixel-box average of a unit step blurred by a Gaussian of `sigma` rows, at offset t from the
 // edge (0 far before it, 1 far beyond).
