@@ -49,6 +49,20 @@ double FaceNear(const std::vector<double>& p, double row, int reach, double nois
   return EdgeCentroid(p, at - 3, at + 4, noise, sigma);
 }
 
+// How much a track jitters: the median |second difference| of the shifts of registered frames
+// `stride` apart (0 if there are none), of those moving faster than `min_speed` rows per frame;
+// `count`: how many went into it.
+double Jitter(const Registrations& r, std::size_t stride = 1, double min_speed = 0,
+              int* count = nullptr) {
+  std::vector<double> d;
+  for (std::size_t i = stride; i + stride < r.size(); i += stride)
+    if (r[i - stride] && r[i] && r[i + stride] &&
+        std::abs(r[i + stride]->shift - r[i - stride]->shift) >= 2.0 * stride * min_speed)
+      d.push_back(std::abs(r[i + stride]->shift - 2 * r[i]->shift + r[i - stride]->shift));
+  if (count) *count = static_cast<int>(d.size());
+  return d.empty() ? 0.0 : Median(d);
+}
+
 std::vector<double> WindowSamples(const std::vector<double>& p, Window w) {
   std::vector<double> s;
   for (int k = static_cast<int>(w.first); k <= static_cast<int>(w.last); ++k)
@@ -354,32 +368,40 @@ std::optional<double> PistonTracker::Update(const Frame& f) {
 }
 
 // The exposure (0 to a whole frame period) whose deblurred reference and blurred registration
-// fit the frames best, one trial refinement pass each on every third frame.
+// give the smoothest track (Jitter over the moving frames), one trial refinement pass each on
+// every third frame. The piston's motion is smooth, so a wrong blur model shows as jitter (an
+// error correlated over neighbouring frames: three frames apart it stands out of the noise
+// better than between neighbours, though a forced discharge's acceleration adds ~0.1 px to
+// every exposure's second differences alike), while the registration
+// residual hardly tells the exposures apart on noisy video (flicker and vignetting let a whole
+// frame's blur fit 4 % better than none on a sharp video; the true 0.8 fitted worse than none).
+// A blur must earn its place: the least exposure whose jitter is within one standard error of
+// the least jitter (the median of n |second differences|: 1.17 / sqrt(n) of it, relative).
 double PistonTracker::State::FitExposure() {
   double fastest = 0;  // rows per frame
   for (double v : refinement::MotionBlur(piston_regs, 1.0)) fastest = std::max(fastest, v);
   if (!opt.fit_motion_blur || fastest <= 0.5) return 0;  // under half a row of travel
-  double exposure = 0, best_cost = std::numeric_limits<double>::infinity();  // residual RMS
-  for (double trial : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+  constexpr std::size_t kStride = 3;
+  const std::vector<double> trials = {0.0, 0.25, 0.5, 0.75, 1.0};
+  std::vector<double> jitters;
+  int n = 0;
+  for (double trial : trials) {
     const auto blur = refinement::MotionBlur(piston_regs, trial);
     auto regs = piston_regs;
     for (std::size_t i = 0; i < regs.size(); ++i)
-      if (i % 3 != 0) regs[i].reset();
+      if (i % kStride != 0) regs[i].reset();
     auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win, 0.25,
                                               nullptr, nullptr, blur, piston_params);
     if (!stacked) break;
     refinement::Reregister(*stacked, piston_win, piston_profiles, regs, blur, piston_params);
-    double cost = 0;
-    int used = 0;
-    for (const auto& r : regs)
-      if (r) cost += r->residual_rms * r->residual_rms, ++used;
-    if (used == 0) break;
-    // A blur model must earn its place: 3 % less residual than the sharp one (noise alone lets
-    // a small exposure win by a fraction of a percent, and costs accuracy).
-    const double rms = std::sqrt(cost / used);
-    if (trial == 0.0 || rms < 0.97 * best_cost) best_cost = rms, exposure = trial;
+    // the moving frames: at rest every exposure is the sharp model
+    jitters.push_back(Jitter(regs, kStride, 0.5, trial == 0.0 ? &n : nullptr));
   }
-  return exposure;
+  if (jitters.empty() || n == 0) return 0;
+  const double least = *std::min_element(jitters.begin(), jitters.end());
+  std::size_t k = 0;
+  while (jitters[k] > least * (1 + 1.17 / std::sqrt(n))) ++k;
+  return trials[k];
 }
 
 // Alternations of the super-resolved reference and re-registration (and repair); false if the
@@ -445,11 +467,13 @@ void PistonTracker::State::LocateFaces(const std::vector<double>& ref_samples, d
     const double contrast = std::abs(ref_samples[hi] - ref_samples[lo]);
     return contrast > 0 ? noise / contrast : 0.0;
   };
-  // the symmetric fit first (it searches two rows either side: the first pass's faces come from
-  // one frame's whole rows), then the one-sided fit within a row of it
+  // the one-sided fit within a row of the reference's steepest point within 2.5 rows of the
+  // face (the first pass's faces come from one frame's whole rows, and can be a row off)
   auto near = [&](double at) {
-    const double c = FitBlurredEdge(piston_ref, at, kOutside);
-    return std::isfinite(c) ? c : at;
+    double best = at, slope = 0;
+    for (double x = at - 2.5; x <= at + 2.5 + 1e-9; x += 0.05)
+      if (const double d = std::abs(piston_ref.derivative(x)); d > slope) slope = d, best = x;
+    return best;
   };
   const double t = FitEdgeOutside(piston_ref, near(top), kOutside, kInside, blur);
   const double b = FitEdgeOutside(piston_ref, near(bottom), kOutside, kOutside, blur);
@@ -551,13 +575,7 @@ void PistonTracker::State::CheckFaces() {
 // least from frame to frame (median |second difference|) follows the piston, not its
 // surroundings.
 void PistonTracker::State::ChooseModel() {
-  auto jitter = [](const Registrations& r) {
-    std::vector<double> d;
-    for (std::size_t i = 1; i + 1 < r.size(); ++i)
-      if (r[i - 1] && r[i] && r[i + 1])
-        d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
-    return d.empty() ? 0.0 : Median(d);
-  };
+  auto jitter = [](const Registrations& r) { return Jitter(r); };
   // Each model after one refinement pass of its own (a super-resolved reference from its shifts,
   // every frame registered again): the first pass's reference is one noisy frame, whose noise
   // would decide instead of the model.
