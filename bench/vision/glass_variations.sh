@@ -2,6 +2,7 @@
 # Held-out variations of the real apparatus's look (`silotwin render --glass`), tracked by
 # `silotwin track` and scored against the exact truth: one Markdown row each (bench/README.md).
 #   bench/vision/glass_variations.sh [build/bin/silotwin] [scratch folder]
+# ONLY=PATTERN (a shell glob on the names) runs some of them.
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 bin=${1:-build/bin/silotwin}
@@ -14,8 +15,10 @@ experiment() {  # $1 file, $2 [camera] keys besides fps: the reference apparatus
 }
 keys640=$'mm_per_px = 0.45\nbase_y_px = 490.0'
 keys1280=$'mm_per_px = 0.225\nbase_y_px = 980.0'
+keys960=$'mm_per_px = 0.3\nbase_y_px = 735.0'
 experiment "$dir/e640.toml" "$keys640"
 experiment "$dir/e1280.toml" "$keys1280"
+experiment "$dir/e960.toml" "$keys960"
 experiment "$dir/eroll.toml" "$keys640"$'\nroll_deg = 1.5\nk1 = -0.03'
 experiment "$dir/eblind.toml" ""
 # name | experiment to render with | experiment to track with | output | render options
@@ -31,11 +34,16 @@ cases=(
   "glass_clamp|e640|e640|mp4|--glass --ruler --noise 3 --codec h264 --clamp"
   "glass_autoscale|e640|eblind|mp4|--glass --ruler --noise 3 --codec h264"
   "glass_rod_arm_in_view|e640|e640|mp4|--glass --rod --rod-arm-mm 120 --noise 3 --codec h264"
+  # made after the tracker's second pass on issue 16 and never tuned on: another seed, size and
+  # mix of effects
+  "fresh_h264_960_seed7|e960|e960|mp4|--glass --ruler --rod --noise 5 --codec h264 --size 960x768 --flicker 0.03 --vignetting 0.2 --seed 7"
+  "fresh_autoscale_1280_blur|e1280|eblind|mp4|--glass --rod --noise 4 --codec h264 --size 1280x1024 --exposure 0.5 --blur 1.0 --seed 11"
 )
 echo "| video | rms_px | max_px | bias_px | rms_h_mm | q_rel_rms | coverage | exit |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
 for c in "${cases[@]}"; do
   IFS='|' read -r name render_e track_e ext opts <<< "$c"
+  [ -n "${ONLY:-}" ] && [[ "$name" != $ONLY ]] && continue
   out="$dir/$name.$ext"
   [ "$ext" = png16 ] && out="$dir/$name"
   # shellcheck disable=SC2086

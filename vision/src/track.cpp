@@ -19,6 +19,7 @@ namespace silotwin::vision {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kTrustedRowScatterPx = 0.1;
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
@@ -162,6 +163,24 @@ void FlagImplausibleMotion(const TrackResult& tr, const Experiment& e, double mm
   }
 }
 
+// The rows' scatter about a smooth motion while the piston moves (between the start and the
+// end, trusted frames only), px: third differences of four consecutive frames cancel any
+// quadratic motion, var = 20 sigma^2, sigma from their median |value| (robust). NaN where fewer
+// than 10. The piston's motion is smooth (Q changes over seconds, not frames), so this is a lower
+// bound of the rows' error that the data measure themselves, whatever the registration claims.
+double MovingRowScatter(const std::vector<double>& y, const std::vector<double>& flags) {
+  constexpr int kStill = kBeforeStart | kAfterEnd | kUntrusted;
+  std::vector<double> d3;
+  for (std::size_t k = 0; k + 3 < y.size(); ++k) {
+    bool ok = true;
+    for (std::size_t j = k; j < k + 4; ++j) ok = ok && !(static_cast<int>(flags[j]) & kStill);
+    if (ok) d3.push_back(std::abs(y[k + 3] - 3 * y[k + 2] + 3 * y[k + 1] - y[k]));
+  }
+  if (d3.size() < 10) return kNaN;
+  std::nth_element(d3.begin(), d3.begin() + static_cast<long>(d3.size() / 2), d3.end());
+  return 1.4826 * d3[d3.size() / 2] / std::sqrt(20.0);
+}
+
 }  // namespace
 
 Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::string& name,
@@ -245,6 +264,9 @@ Run MakeMeasurementRun(const TrackResult& tr, const Experiment& e, const std::st
   run.numbers["start_frame"] = phases.start_frame;
   run.numbers["end_frame"] = phases.end_frame;
   run.numbers["edge_fit_residual"] = tr.edge_fit_residual;
+  std::vector<double> y_on_base(n);  // shake removed
+  for (std::size_t i = 0; i < n; ++i) y_on_base[i] = y[i] - bshift[i];
+  run.numbers["moving_row_scatter_px"] = MovingRowScatter(y_on_base, flags);
   int flagged = 0;
   for (int f : tracker_flags) flagged += f != 0;
   run.numbers["flagged_share"] = n ? flagged / static_cast<double>(n) : 0.0;
@@ -284,17 +306,30 @@ std::string TrustProblem(const Run& run) {
   if (c.low * share > 0.1)
     return fmt::format("{} of {} frames fit the piston's profile poorly (confidence under 0.5)",
                        c.low, c.frames);
+  // the tracker is good for 0.1 px with flicker, blur or distortion; rows that scatter by more
+  // about the smooth motion of a discharging piston follow something else as well
+  const auto scatter = run.numbers.find("moving_row_scatter_px");
+  if (scatter != run.numbers.end() && scatter->second > kTrustedRowScatterPx)
+    return fmt::format(
+        "the piston's rows scatter by {:.2f} px from frame to frame about a smooth motion while "
+        "it moves (a discharging piston's speed changes over seconds, not frames; the tracker "
+        "is good for {} px): the registration follows the piston's surroundings or the video's "
+        "noise",
+        scatter->second, kTrustedRowScatterPx);
   return "";
 }
 
 std::string FlagSummary(const Run& run) {
   const FlagCounts c = CountFlags(run);
+  const auto it = run.numbers.find("moving_row_scatter_px");
+  const double scatter = it != run.numbers.end() ? it->second : kNaN;
   const double pc = c.frames ? 100.0 / c.frames : 0.0;
   return fmt::format(
       "flagged {:.1f} % of {} frames (not tracked {}, low confidence {}, implausible motion {}, "
-      "a face hidden {}); edge-fit residual {:.1f} % of the bottom face's contrast",
+      "a face hidden {}); edge-fit residual {:.1f} % of the bottom face's contrast; rows scatter "
+      "{:.3f} px about a smooth motion while moving",
       c.flagged * pc, c.frames, c.not_tracked, c.low, c.implausible, c.hidden,
-      100 * run.numbers.at("edge_fit_residual"));
+      100 * run.numbers.at("edge_fit_residual"), scatter);
 }
 
 }  // namespace silotwin::vision

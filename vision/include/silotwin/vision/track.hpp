@@ -42,12 +42,14 @@ double ForEachFrame(VideoSource& source, int limit, bool pipelined,
 
 // The measurement run: frame, t_s, piston_y_px, piston_y_err_px, base_shift_px, h_mm, Q_per_s,
 // Q_err_per_s, Q_half_window, quality, confidence, flags; calibration, phases, warnings, the share
-// of flagged frames, the edge-fit residual and the experiment file.
+// of flagged frames, the edge-fit residual, the rows' scatter while moving and the experiment
+// file.
 Run MakeMeasurementRun(const TrackResult& tracked, const Experiment& e, const std::string& name,
                        const FlowOptions& flow = {});
 
 // Why the run is not a trustworthy track (empty if it is): under 90 % of its frames tracked,
-// over 2 % physically implausible, or over 10 % of low confidence.
+// over 2 % physically implausible, over 10 % of low confidence, or rows that scatter by more than
+// 0.1 px about a smooth motion while the piston moves (moving_row_scatter_px).
 std::string TrustProblem(const Run& measurement);
 
 // One line for the log: the share of flagged frames by cause and the edge-fit residual.
