@@ -1,6 +1,7 @@
 // Inputs the tracker must survive: empty, corrupt, truncated, one-frame and wrong-geometry videos,
 // and image sequences (16-bit PNG).
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -169,4 +170,42 @@ TEST(TrackSample, FollowsTheForcedSamplesFastDischarge) {
 }
 
 }  // namespace
+// The rows' scatter about a smooth motion (issue 16: never silently wrong): a forced discharge's
+// rows (speed rising by half over the run, at rest before and after) with Gaussian noise of
+// sigma; the third differences over the moving frames give sigma back, and a track scattering
+// beyond the tracker's 0.1 px is refused with the reason (even where the registration's own error
+// says as much: rows that noisy are not the 0.1 px the tracker is good for), one within it is not.
+TEST(TrackTrust, RowsScatteringAboutTheSmoothMotionBeyondATenthOfAPixelAreNotTrusted) {
+  const Experiment e = testing::TestExperiment();
+  for (const double sigma : {0.03, 0.25}) {
+    std::mt19937 rng(5);
+    std::normal_distribution<double> noise(0.0, sigma);
+    TrackResult tr;
+    tr.calibration.mm_per_px = 0.45;
+    tr.calibration.base_y_px = 490;
+    tr.calibration.base_source = "experiment";
+    double y = 150, v = 0;
+    for (int i = 0; i < 140; ++i) {
+      if (i >= 20 && i < 120) v = 3.0 * (1 + 0.5 * (i - 20) / 100.0);  // rows per frame
+      if (i >= 120) v = 0;
+      y += v;
+      TrackedFrame f;
+      f.frame = i;
+      f.t_s = i / 25.0;
+      f.piston_y_px = y + noise(rng);
+      f.piston_y_err_px = sigma;  // honest: a rise within the noise is no rise
+      f.inlier_fraction = f.confidence = 1;
+      tr.frames.push_back(f);
+    }
+    const silotwin::Run run = MakeMeasurementRun(tr, e, "smooth");
+    const double scatter = run.numbers.at("moving_row_scatter_px");
+    EXPECT_NEAR(scatter, sigma, 0.25 * sigma) << "sigma " << sigma;
+    const std::string problem = TrustProblem(run);
+    if (sigma < 0.1)
+      EXPECT_EQ(problem, "");
+    else
+      EXPECT_NE(problem.find("scatter"), std::string::npos) << problem;
+  }
+}
+
 }  // namespace silotwin::vision
