@@ -484,7 +484,7 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
   // are fitted -- with Tukey reweighting (IRLS).
   const WindowModel model(&reference, ref_first, ref_last, params);
   constexpr int kParams = WindowModel::kParams;
-  const bool fitted_term[kParams] = {
+  bool fitted_term[kParams] = {
       true, true, true, params.free_top_level, params.free_bottom_level, params.gain_tilt};
   WindowModel::Coefficients coef(best_d, best_gain, best_offset, 0, 0, 0);
   Registration r;
@@ -531,6 +531,13 @@ std::optional<Registration> Register(const CubicSpline& reference, double ref_fi
       wsum += w, wres2 += w * e * e;
     }
     if (inliers < 6) return std::nullopt;
+    // A level beyond a face that less than half of one of the window's rows sees is not determined by
+    // this frame (a face at the window's end): fitted, it runs away and takes the shift along.
+    for (int i : {3, 4})
+      if (fitted_term[i] && A(i, i) < 0.5) {
+        fitted_term[i] = false, coef[i] = 0, g[i] = 0;
+        for (int j = 0; j < kParams; ++j) A(i, j) = A(j, i) = 0;
+      }
     // Parameters not fitted have zero rows and columns: a unit diagonal keeps A invertible.
     int fitted = 0;
     for (int i = 0; i < kParams; ++i)
