@@ -337,6 +337,8 @@ class WindowModel {
         blur_(p.blur_rows),
         top_(p.top_face),
         bottom_(p.bottom_face),
+        free_top_(p.free_top_level),
+        free_bottom_(p.free_bottom_level),
         sigma_(std::hypot(p.face_sigma, p.blur_rows / std::sqrt(12.0))),
         centre_(0.5 * (first + last)),
         span_(last - first) {}
@@ -347,12 +349,14 @@ class WindowModel {
   // m at image row y; J (optional): dm/dx (= -dm/dd) and dm/d(a, b, c_t, c_b, t)
   double Value(const Coefficients& c, double y, double* J = nullptr) const {
     const double x = y - c[0];
-    const double ut = Beyond(top_ - x), ub = Beyond(x - bottom_);
+    const bool top = free_top_ || c[3] != 0, bottom = free_bottom_ || c[4] != 0;
+    const double ut = top ? Beyond(top_ - x) : 0.0, ub = bottom ? Beyond(x - bottom_) : 0.0;
     const double u = (x - centre_) / span_, gain = c[1] + c[5] * u;
     const double body = blur_.Value(*reference_, x);
     if (J) {
-      J[0] = gain * blur_.Derivative(*reference_, x) + c[5] * body / span_ -
-             c[3] * Slope(top_ - x) + c[4] * Slope(x - bottom_);
+      J[0] = gain * blur_.Derivative(*reference_, x) + c[5] * body / span_;
+      if (top) J[0] -= c[3] * Slope(top_ - x);
+      if (bottom) J[0] += c[4] * Slope(x - bottom_);
       J[1] = body, J[2] = 1, J[3] = ut, J[4] = ub, J[5] = u * body;
     }
     return gain * body + c[2] + c[3] * ut + c[4] * ub;
@@ -360,7 +364,8 @@ class WindowModel {
   // the inverse for R(x): an observed v at row y in the reference's terms
   double ToReference(const Coefficients& c, double y, double v) const {
     const double x = y - c[0];
-    const double ut = Beyond(top_ - x), ub = Beyond(x - bottom_);
+    const double ut = c[3] != 0 ? Beyond(top_ - x) : 0.0,
+                 ub = c[4] != 0 ? Beyond(x - bottom_) : 0.0;
     const double gain = c[1] + c[5] * (x - centre_) / span_;
     return (v - c[2] - c[3] * ut - c[4] * ub) / gain;
   }
@@ -376,7 +381,9 @@ class WindowModel {
   }
   const CubicSpline* reference_;
   BoxBlur blur_;
-  double top_, bottom_, sigma_, centre_, span_;
+  double top_, bottom_;
+  bool free_top_, free_bottom_;  // the levels' terms are evaluated only where fitted (or set)
+  double sigma_, centre_, span_;
 };
 
 struct RegistrationStart {
