@@ -14,8 +14,9 @@
 // Refine (after the last frame): a super-resolved reference (least-squares B-spline, quarter-row
 //   knots) fitted to every frame's rows at their registered positions and every stored profile
 //   registered again, alternately; frames far off a robust quadratic through their neighbours
-//   registered again from it; the motion-blur exposure fitted; the faces located on the final
-//   reference by a blurred-step fit; each frame's faces checked (one hidden behind a clamp is
+//   registered again from it; the registration model and the motion-blur exposure chosen by
+//   the smoothness of the track they give (the piston's motion is smooth); the faces located on
+//   the reference by a blurred-step fit to the rows outside the piston; each frame's faces checked (one hidden behind a clamp is
 //   flagged: h is then carried by the other face and the body, the piston being rigid); the
 //   calibration completed.
 // Result: every frame's piston row (ideal image, bottom face on the axis), its standard error, a
