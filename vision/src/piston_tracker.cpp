@@ -49,6 +49,20 @@ double FaceNear(const std::vector<double>& p, double row, int reach, double nois
   return EdgeCentroid(p, at - 3, at + 4, noise, sigma);
 }
 
+// How much a track jitters: the median |second difference| of the shifts of registered frames
+// `stride` apart (0 if there are none), of those moving faster than `min_speed` rows per frame;
+// `count`: how many went into it.
+double Jitter(const Registrations& r, std::size_t stride = 1, double min_speed = 0,
+              int* count = nullptr) {
+  std::vector<double> d;
+  for (std::size_t i = stride; i + stride < r.size(); i += stride)
+    if (r[i - stride] && r[i] && r[i + stride] &&
+        std::abs(r[i + stride]->shift - r[i - stride]->shift) >= 2.0 * stride * min_speed)
+      d.push_back(std::abs(r[i + stride]->shift - 2 * r[i]->shift + r[i - stride]->shift));
+  if (count) *count = static_cast<int>(d.size());
+  return d.empty() ? 0.0 : Median(d);
+}
+
 std::vector<double> WindowSamples(const std::vector<double>& p, Window w) {
   std::vector<double> s;
   for (int k = static_cast<int>(w.first); k <= static_cast<int>(w.last); ++k)
@@ -111,12 +125,17 @@ struct PistonTracker::State {
   // overweight on it does.
   // The first pass registers with one gain and offset (robust: an occluder's edges cannot pull
   // a free level); the refinement frees the levels where the frames show they need it.
-  bool free_levels = false;
+  struct Model {
+    bool levels = false, tilt = false;
+  } model;
   void SetFaces() {
-    piston_params.bottom_face = free_levels ? bottom : kNaN;
-    piston_params.top_face = free_levels && e.piston.overweight_g <= 0 ? top : kNaN;
+    RegistrationParams& p = piston_params;
+    p.top_face = top, p.bottom_face = bottom;
+    const bool bare = e.piston.overweight_g <= 0;  // else the overweight is above the top face
+    p.free_bottom_level = model.levels;
+    p.free_top_level = model.levels && bare;
+    p.gain_tilt = model.tilt;
   }
-  bool model_levels = false, model_tilt = false;  // the model chosen (ChooseModel)
   void ChooseModel();
   scene::PistonGuess FindScene(const cv::Mat& ideal, const std::vector<scene::Segment>& segs);
   void FindFaces(const scene::PistonGuess& guess);
@@ -349,32 +368,40 @@ std::optional<double> PistonTracker::Update(const Frame& f) {
 }
 
 // The exposure (0 to a whole frame period) whose deblurred reference and blurred registration
-// fit the frames best, one trial refinement pass each on every third frame.
+// give the smoothest track (Jitter over the moving frames), one trial refinement pass each on
+// every third frame. The piston's motion is smooth, so a wrong blur model shows as jitter (an
+// error correlated over neighbouring frames: three frames apart it stands out of the noise
+// better than between neighbours, though a forced discharge's acceleration adds ~0.1 px to
+// every exposure's second differences alike), while the registration
+// residual hardly tells the exposures apart on noisy video (flicker and vignetting let a whole
+// frame's blur fit 4 % better than none on a sharp video; the true 0.8 fitted worse than none).
+// A blur must earn its place: the least exposure whose jitter is within one standard error of
+// the least jitter (the median of n |second differences|: 1.17 / sqrt(n) of it, relative).
 double PistonTracker::State::FitExposure() {
   double fastest = 0;  // rows per frame
   for (double v : refinement::MotionBlur(piston_regs, 1.0)) fastest = std::max(fastest, v);
   if (!opt.fit_motion_blur || fastest <= 0.5) return 0;  // under half a row of travel
-  double exposure = 0, best_cost = std::numeric_limits<double>::infinity();  // residual RMS
-  for (double trial : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+  constexpr std::size_t kStride = 3;
+  const std::vector<double> trials = {0.0, 0.25, 0.5, 0.75, 1.0};
+  std::vector<double> jitters;
+  int n = 0;
+  for (double trial : trials) {
     const auto blur = refinement::MotionBlur(piston_regs, trial);
     auto regs = piston_regs;
     for (std::size_t i = 0; i < regs.size(); ++i)
-      if (i % 3 != 0) regs[i].reset();
+      if (i % kStride != 0) regs[i].reset();
     auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win, 0.25,
-                                              nullptr, nullptr, &blur);
+                                              nullptr, nullptr, blur, piston_params);
     if (!stacked) break;
     refinement::Reregister(*stacked, piston_win, piston_profiles, regs, blur, piston_params);
-    double cost = 0;
-    int used = 0;
-    for (const auto& r : regs)
-      if (r) cost += r->residual_rms * r->residual_rms, ++used;
-    if (used == 0) break;
-    // A blur model must earn its place: 3 % less residual than the sharp one (noise alone lets
-    // a small exposure win by a fraction of a percent, and costs accuracy).
-    const double rms = std::sqrt(cost / used);
-    if (trial == 0.0 || rms < 0.97 * best_cost) best_cost = rms, exposure = trial;
+    // the moving frames: at rest every exposure is the sharp model
+    jitters.push_back(Jitter(regs, kStride, 0.5, trial == 0.0 ? &n : nullptr));
   }
-  return exposure;
+  if (jitters.empty() || n == 0) return 0;
+  const double least = *std::min_element(jitters.begin(), jitters.end());
+  std::size_t k = 0;
+  while (jitters[k] > least * (1 + 1.17 / std::sqrt(n))) ++k;
+  return trials[k];
 }
 
 // Alternations of the super-resolved reference and re-registration (and repair); false if the
@@ -391,7 +418,7 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
     piston_blur = refinement::MotionBlur(piston_regs, exposure);
     auto stack = [&](double sp) {
       return refinement::StackReference(piston_profiles, piston_regs, piston_ref, piston_win, sp,
-                                        &ref_samples, &ref_origin, &piston_blur);
+                                        &ref_samples, &ref_origin, piston_blur, piston_params);
     };
     auto stacked = stack(spacing);
     if (!stacked && pass == 0) stacked = stack(spacing = 2 * kSpacing);
@@ -404,8 +431,9 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
     refinement::RepairOutliers(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur,
                                piston_params);
     if (base_in_view && opt.track_base) {
-      if (auto sb = refinement::StackReference(base_profiles, base_regs, base_ref, base_win,
-                                               kSpacing, nullptr, nullptr)) {
+      if (auto sb =
+              refinement::StackReference(base_profiles, base_regs, base_ref, base_win, kSpacing,
+                                         nullptr, nullptr, no_blur, opt.registration)) {
         base_ref = *sb;
         refinement::Reregister(base_ref, base_win, base_profiles, base_regs, no_blur,
                                opt.registration);
@@ -415,13 +443,21 @@ bool PistonTracker::State::RefinePasses(double exposure, std::vector<double>& re
   return refined;
 }
 
-// Faces on the super-resolved reference: a blurred step plus a line fitted around each, with the
-// plateau noise of the stacked reference over the edge's slope as the standard error.
+// Faces on the super-resolved reference, each a blurred step plus a line fitted to the rows
+// outside the piston (3.5 rows beyond the face) and only the face's first row inside it: the
+// piston's interior beside a face is not the face (under the top face, lit from above through the
+// empty tube, the acrylic glows in a bright rim that a symmetric step fit takes for part of the
+// step: 0.1 px high on the independent renderer's videos, 0.15 % of the scale). One optics images
+// both faces, and a feature beside a face can only widen its fitted step, so both take the blur
+// of the sharper face's symmetric fit. The standard error: the plateau noise of the stacked
+// reference over the edge's contrast.
 void PistonTracker::State::LocateFaces(const std::vector<double>& ref_samples, double ref_origin,
                                        double spacing) {
-  double blur_top = 0, blur_bottom = 0;
-  auto face = [&](double at, double& sigma) {
-    const double pos = FitBlurredEdge(piston_ref, at, 3.5, at == bottom ? &blur_bottom : &blur_top);
+  constexpr double kOutside = 3.5, kInside = 1.0;
+  const double blur = std::min(FittedEdgeBlur(piston_ref, top, kOutside),
+                               FittedEdgeBlur(piston_ref, bottom, kOutside));
+  if (!std::isfinite(blur)) return;
+  auto standard_error = [&](double at) {
     const int c = static_cast<int>(std::lround((at - ref_origin) / spacing));
     const int w = static_cast<int>(2.0 / spacing);
     const double noise = ProfileNoise(ref_samples, c + w, c + 3 * w);
@@ -429,15 +465,23 @@ void PistonTracker::State::LocateFaces(const std::vector<double>& ref_samples, d
     const auto hi =
         static_cast<std::size_t>(std::min<int>(static_cast<int>(ref_samples.size()) - 1, c + w));
     const double contrast = std::abs(ref_samples[hi] - ref_samples[lo]);
-    sigma = contrast > 0 ? noise / contrast : 0.0;
-    return pos;
+    return contrast > 0 ? noise / contrast : 0.0;
   };
-  double bs = 0, ts = 0;
-  const double b = face(bottom, bs), t = face(top, ts);
+  // the one-sided fit within a row of the reference's steepest point within 2.5 rows of the
+  // face (the first pass's faces come from one frame's whole rows, and can be a row off)
+  auto near = [&](double at) {
+    double best = at, slope = 0;
+    for (double x = at - 2.5; x <= at + 2.5 + 1e-9; x += 0.05)
+      if (const double d = std::abs(piston_ref.derivative(x)); d > slope) slope = d, best = x;
+    return best;
+  };
+  const double t = FitEdgeOutside(piston_ref, near(top), kOutside, kInside, blur);
+  const double b = FitEdgeOutside(piston_ref, near(bottom), kOutside, kOutside, blur);
   if (!std::isfinite(b) || !std::isfinite(t)) return;
-  bottom = b, top = t, bottom_sigma = bs, top_sigma = ts;
+  bottom = b, top = t;
+  bottom_sigma = standard_error(b), top_sigma = standard_error(t);
+  piston_params.face_sigma = blur;
   SetFaces();
-  piston_params.face_sigma = 0.5 * (blur_top + blur_bottom);
 }
 
 void PistonTracker::State::Calibrate() {
@@ -461,14 +505,17 @@ void PistonTracker::State::Calibrate() {
 // reference at its registration; NaN if it has none there.
 double PistonTracker::State::FaceResidual(std::size_t i, double face) const {
   const Registration& reg = *piston_regs[i];
-  const BoxBlur box(piston_blur.empty() ? 0.0 : piston_blur[i]);
+  RegistrationParams params = piston_params;
+  params.blur_rows = piston_blur.empty() ? 0.0 : piston_blur[i];
   const StoredProfile& p = piston_profiles[i];
   double sum = 0;
   int n = 0;
   for (std::size_t k = 0; k < p.values.size(); ++k) {
     const double x = p.origin + static_cast<double>(k) - reg.shift;
     if (std::abs(x - face) > 1.5 || !std::isfinite(p.values[k])) continue;
-    sum += std::abs(p.values[k] - (reg.gain * box.Value(piston_ref, x) + reg.offset));
+    const double y = p.origin + static_cast<double>(k);
+    sum += std::abs(p.values[k] -
+                    ModelValue(piston_ref, piston_win.first, piston_win.last, reg, params, y));
     ++n;
   }
   return n > 0 ? sum / n : kNaN;
@@ -528,49 +575,40 @@ void PistonTracker::State::CheckFaces() {
 // least from frame to frame (median |second difference|) follows the piston, not its
 // surroundings.
 void PistonTracker::State::ChooseModel() {
-  auto jitter = [](const Registrations& r) {
-    std::vector<double> d;
-    for (std::size_t i = 1; i + 1 < r.size(); ++i)
-      if (r[i - 1] && r[i] && r[i + 1])
-        d.push_back(std::abs(r[i + 1]->shift - 2 * r[i]->shift + r[i - 1]->shift));
-    return d.empty() ? 0.0 : Median(d);
-  };
+  auto jitter = [](const Registrations& r) { return Jitter(r); };
   // Each model after one refinement pass of its own (a super-resolved reference from its shifts,
   // every frame registered again): the first pass's reference is one noisy frame, whose noise
   // would decide instead of the model.
-  auto trial = [&](bool levels, bool tilt, Registrations& regs) {
-    free_levels = levels;
+  auto trial = [&](Model m, Registrations& regs) {
+    model = m;
     SetFaces();
-    piston_params.gain_tilt = tilt;
     refinement::Reregister(piston_ref, piston_win, piston_profiles, regs, piston_blur,
                            piston_params);
-    const auto stacked = refinement::StackReference(piston_profiles, regs, piston_ref, piston_win,
-                                                    0.25, nullptr, nullptr, &piston_blur);
+    const auto stacked =
+        refinement::StackReference(piston_profiles, regs, piston_ref, piston_win, 0.25, nullptr,
+                                   nullptr, piston_blur, piston_params);
     if (!stacked) return jitter(regs);
     Registrations again = regs;
     refinement::Reregister(*stacked, piston_win, piston_profiles, again, piston_blur,
                            piston_params);
     return jitter(again);
   };
-  struct Candidate {
-    bool levels, tilt;
-  };
   double best = std::numeric_limits<double>::infinity();
   Registrations chosen;
-  for (const Candidate c : {Candidate{false, false}, {false, true}, {true, true}}) {
+  Model best_model;
+  for (const Model c : {Model{false, false}, Model{false, true}, Model{true, true}}) {
     Registrations regs = piston_regs;
-    if (const double j = trial(c.levels, c.tilt, regs); j < best) {
+    if (const double j = trial(c, regs); j < best) {
       best = j;
       chosen = std::move(regs);
-      model_levels = c.levels, model_tilt = c.tilt;
+      best_model = c;
     }
   }
   piston_regs = std::move(chosen);
-  free_levels = model_levels;
+  model = best_model;
   SetFaces();
-  piston_params.gain_tilt = model_tilt;
-  result.model = model_levels ? "free levels beyond the faces, gain tilt"
-                              : (model_tilt ? "gain tilt" : "one gain and offset");
+  result.model = model.levels ? "free levels beyond the faces, gain tilt"
+                              : (model.tilt ? "gain tilt" : "one gain and offset");
 }
 
 void PistonTracker::Refine() {
