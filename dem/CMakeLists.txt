@@ -2,6 +2,10 @@
 # integrator, watchdogs). The silo twin (twin/) builds on it.
 add_library(silotwin_dem
   src/engine.cpp
+  src/engine_state.cpp
+  src/forces.cpp
+  src/integrator.cpp
+  src/neighbour_list.cpp
   src/material.cpp
   src/packing.cpp)
 target_include_directories(silotwin_dem PUBLIC include)

@@ -1,5 +1,5 @@
 silotwin_add_tests(silotwin_dem_tests
-  SOURCES collision_test.cpp friction_test.cpp engine_test.cpp walls_test.cpp packing_test.cpp
+  SOURCES collision_test.cpp contact_law_test.cpp friction_test.cpp engine_test.cpp walls_test.cpp packing_test.cpp
           dissipation_test.cpp
   LIBS silotwin_dem
   LABELS dem)

@@ -114,56 +114,6 @@ TEST(Energy, ExactTalliesCloseTheBalanceInAClosedBox) {
   }
 }
 
-// The production pair kernel (batched, vectorised; used without tallies and rolling) computes the
-// same law as the reference one the tallies use (law::Interact): on a dense, compressed, spinning
-// packing the forces and torques after a few steps agree to rounding (1e-9 of the largest, far
-// below any physical difference: a wrong sign, lever arm or clamp changes them at order one).
-// With a second material present the mixed-constants variant runs; it must agree too.
-TEST(PairKernel, BatchedEqualsReferenceLaw) {
-  for (bool mixed : {false, true}) {
-    auto make = [&](bool tallies) {
-      Settings s;
-      s.skin_m = 0.3 * kR;
-      const Material m = Glass(0.7, 0.4);
-      s.dt_s = 0.1 * RayleighTime(m, 0.8 * kR, kRho);
-      s.expected_impact_speed_m_s = 2.0;
-      s.max_overlap_fraction = 0.5;
-      auto e = std::make_unique<Engine>(s);
-      const int mat = e->add_material(m);
-      if (mixed) e->add_material(Glass(0.5, 0.8));
-      AddBox(*e, mat, 8 * 1.75 * kR);
-      AddLatticeGrains(*e, 8, 1.75 * kR, 0.5, 5);  // radii 0.8-1 R: most neighbours overlap
-      std::mt19937 rng(3);
-      std::uniform_real_distribution<double> u(-1, 1);
-      for (std::size_t i = 0; i < e->size(); ++i)
-        e->set_velocity(i, e->velocities()[i], {2000 * u(rng), 2000 * u(rng), 2000 * u(rng)});
-      e->enable_tallies(tallies);
-      return e;
-    };
-    auto plain = make(false), reference = make(true);
-    for (int k = 0; k < 20; ++k) plain->step(), reference->step();
-    double f_max = 0, t_max = 0, df = 0, dt = 0;
-    for (std::size_t i = 0; i < plain->size(); ++i) {
-      ASSERT_EQ(plain->ids()[i], reference->ids()[i]);
-      f_max = std::max(f_max, Norm(reference->forces()[i]));
-      df = std::max(df, Norm(plain->forces()[i] - reference->forces()[i]));
-    }
-    const auto w_plain = plain->angular_velocities(), w_ref = reference->angular_velocities();
-    for (std::size_t i = 0; i < plain->size(); ++i) {
-      t_max = std::max(t_max, Norm(w_ref[i]));
-      dt = std::max(dt, Norm(w_plain[i] - w_ref[i]));
-    }
-    EXPECT_GT(reference->contact_count(), plain->size()) << "the packing should be compressed";
-    EXPECT_GT(reference->tallies().dissipated_sliding_J, 0) << "some contacts should slide";
-    EXPECT_GT(reference->tallies().dissipated_tangential_J, 0) << "some should stick";
-    EXPECT_LT(df, 1e-9 * f_max) << "mixed " << mixed;
-    EXPECT_LT(dt, 1e-9 * t_max) << "mixed " << mixed;
-    std::printf(
-        "batched vs reference kernel (mixed %d): |df| / f_max = %.1e, |dw| / w_max = %.1e\n", mixed,
-        df / f_max, dt / t_max);
-  }
-}
-
 using PairSet = std::set<std::pair<GrainId, GrainId>>;
 
 PairSet Normalised(const std::vector<std::pair<GrainId, GrainId>>& pairs) {

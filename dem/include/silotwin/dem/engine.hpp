@@ -3,23 +3,20 @@
 //
 // Contract:
 //  * Declare, then step. Add materials, bodies, walls and grains; the first step() validates the
-//  set-up,
-//    checks the time step against the Rayleigh and Hertz times (refused with the numbers unless
-//    Settings::force_step) and computes the initial forces. Grains, walls and tallies may change
-//    between steps.
+//    set-up, checks the time step against the Rayleigh and Hertz times (refused with the numbers
+//    unless Settings::force_step) and computes the initial forces. Grains, walls and tallies may
+//    change between steps.
 //  * Grains live in structure-of-arrays form with no holes. Their *index* changes whenever the
-//  engine
-//    re-sorts them (at neighbour-list rebuilds, after insertion or removal); their *id* never does.
-//    Read positions(), ids() etc. together after a step.
-//  * The contact law variant (rolling resistance or not, one material or several, tallies or not)
-//  is
-//    chosen at set-up and compiled for it: an unused feature costs no branch per contact.
-//  * Results are bit-reproducible for a given thread count, and save_state()/restore_state() resume
-//  a
-//    run bit-exactly (on an engine with the same set-up and thread count).
+//    engine re-sorts them (at neighbour-list rebuilds, after insertion or removal); their *id*
+//    never does. Read positions(), ids() etc. together after a step.
+//  * The contact law variant (rolling resistance or not, one material or several, tallies or not,
+//    the springs' precision) is chosen at set-up and compiled for it: an unused feature costs no
+//    branch per contact.
+//  * Results are bit-reproducible for a given thread count, and save_state()/restore_state()
+//    resume a run bit-exactly, tallies included (on an engine with the same set-up and thread
+//    count).
 //  * A watchdog that fires throws RunError naming the grain, where and when; the state is left as
-//  it
-//    was at that moment so the caller can save it.
+//    it was at that moment so the caller can save it.
 // Units: SI throughout.
 #pragma once
 
@@ -50,9 +47,18 @@ enum class RollingModel { kNone, kCdt };
 //    displacement, as velocity Verlet's kicks add it up; the balance
 //      work_gravity + work_load = d(verlet_kinetic_energy_J) + d(elastic) + total_dissipated_J
 //    (plus -d(gravitational potential) = work_gravity) closes to rounding plus the trapezoid rule's
-//    O(dt^2) error on the Hertz potential. Keeps the previous force of every listed contact
-//    (112 bytes per listed pair).
+//    O(dt^2) error on the Hertz potential. Keeps the damping forces of every listed contact's last
+//    step (16 bytes per listed pair, single precision; 28 with rolling resistance); the rest of
+//    the previous force follows from the positions, velocities and springs.
 enum class TallyMode { kPower, kExact };
+
+// How the tangential springs are stored between steps (the law itself always computes in double).
+//  kFloat: single precision (12 bytes per listed pair): the spring is rounded to float each step
+//    and the force uses the rounded spring, so forces, stored energies and tallies stay
+//    consistent; the relative rounding, 6e-8 per step, is far below the model's error (see
+//    bench/README.md, the run-time-against-error study).
+//  kDouble: double precision (24 bytes per listed pair).
+enum class SpringPrecision { kFloat, kDouble };
 
 struct Settings {
   double dt_s = 0.0;          // time step; required (> 0)
@@ -60,9 +66,10 @@ struct Settings {
   double skin_m = 0.0;        // Verlet skin; required (> 0). Rebuild when a grain moved > skin/2
   int threads = 1;            // OpenMP threads (results reproducible for a given count)
   RollingModel rolling = RollingModel::kNone;
+  SpringPrecision springs = SpringPrecision::kFloat;
   // Step check: dt must not exceed these fractions of the Rayleigh time of the smallest grain and
-  // of the Hertz collision time at the fastest expected impact (LIGGGHTS check/timestep/gran: 0.2,
-  // 0.2).
+  // of the Hertz collision time at the fastest expected impact (LIGGGHTS check/timestep/gran:
+  // 0.2, 0.2).
   double max_fraction_of_rayleigh = 0.2;
   double max_fraction_of_hertz = 0.2;
   double expected_impact_speed_m_s = 1.0;
@@ -112,7 +119,8 @@ struct StressRegion {
 
 // Tallies (only when enabled with enable_tallies(true); otherwise the law is compiled without
 // them). Energies dissipated and works are accumulated since enable/reset; elastic energies, the
-// stress sum and the contact counts describe the last step.
+// stress sum and the contact counts describe the last step. VisitTallies below lists the fields
+// by name; merging, resetting, saving and loading go through it.
 //
 // Definitions, kPower: normal damping sum gamma_n vn^2 dt, tangential damping (sticking) sum
 // gamma_t |vt|^2 dt, Coulomb sliding sum mu |Fn| |slip|, rolling sum m . w_rel dt, at the
@@ -158,6 +166,34 @@ struct Tallies {
   double total_dissipated_J() const;
 };
 
+// What a tally is: energy dissipated (summed by total_dissipated_J), work done on the system (both
+// accumulate over steps until reset_tallies), or a property of the last step's state.
+enum class TallyKind { kDissipated, kWork, kState };
+
+// Calls visit(name, kind, field...) for every field, taking that field of each of `t...` (Tallies
+// or const Tallies) in turn; a field is a double, or std::array<double, 9> for stress_sum. The one
+// list of the tallies: a field added here is merged across threads, reset, saved and restored.
+template <class Visit, class... SelfT>
+void VisitTallies(Visit&& visit, SelfT&... t) {
+  using K = TallyKind;
+  visit("dissipated_normal_J", K::kDissipated, t.dissipated_normal_J...);
+  visit("dissipated_tangential_J", K::kDissipated, t.dissipated_tangential_J...);
+  visit("dissipated_sliding_J", K::kDissipated, t.dissipated_sliding_J...);
+  visit("dissipated_rolling_J", K::kDissipated, t.dissipated_rolling_J...);
+  visit("dissipated_spring_J", K::kDissipated, t.dissipated_spring_J...);
+  visit("wall_dissipated_normal_J", K::kDissipated, t.wall_dissipated_normal_J...);
+  visit("wall_dissipated_tangential_J", K::kDissipated, t.wall_dissipated_tangential_J...);
+  visit("wall_dissipated_sliding_J", K::kDissipated, t.wall_dissipated_sliding_J...);
+  visit("wall_dissipated_rolling_J", K::kDissipated, t.wall_dissipated_rolling_J...);
+  visit("wall_dissipated_spring_J", K::kDissipated, t.wall_dissipated_spring_J...);
+  visit("work_gravity_J", K::kWork, t.work_gravity_J...);
+  visit("work_load_J", K::kWork, t.work_load_J...);
+  visit("work_moving_walls_J", K::kWork, t.work_moving_walls_J...);
+  visit("elastic_normal_J", K::kState, t.elastic_normal_J...);
+  visit("elastic_tangential_J", K::kState, t.elastic_tangential_J...);
+  visit("stress_sum", K::kState, t.stress_sum...);
+}
+
 struct RemovedGrain {
   GrainId id;
   Vec3 position, velocity;
@@ -191,6 +227,16 @@ double HertzCollisionTime(const Material& m, double radius_m, double density_kg_
 double StableStep(const Material& m, double radius_m, double density_kg_m3, double impact_speed_m_s,
                   const Settings& limits = {});
 
+// What the exact tally keeps of a contact's last step (see TallyMode::kExact): the normal damping
+// force along the normal, the tangential damping force and the CDT rolling torque, on the first
+// grain of the pair (zero: no contact).
+struct ContactMemory {
+  float fn_damping = 0;
+  std::array<float, 3> ft_damping{};
+  friend bool operator==(const ContactMemory&, const ContactMemory&) = default;
+};
+using RollingMemory = std::array<float, 3>;
+
 // Everything that evolves, for checkpoints; restore on an engine with the same set-up.
 struct EngineState {
   double time_s = 0;
@@ -203,6 +249,13 @@ struct EngineState {
   std::vector<Vec3> shear;                             // tangential spring per listed pair
   std::vector<std::vector<std::uint32_t>> wall_grain;  // per wall: listed grains
   std::vector<std::vector<Vec3>> wall_shear;
+  // Exact tally only: per listed pair and per wall entry, parallel to the lists; with
+  // tally_memory they hold the last step's force parts (else the next step only records them).
+  bool tally_memory = false;
+  std::vector<ContactMemory> memory;
+  std::vector<RollingMemory> rolling_memory;  // with CDT rolling resistance
+  std::vector<std::vector<ContactMemory>> wall_memory;
+  std::vector<std::vector<RollingMemory>> wall_rolling_memory;
   std::vector<std::uint8_t> wall_enabled;
   std::vector<double> wall_off_time_s;
   std::vector<Vec3> wall_force;
