@@ -61,14 +61,22 @@ TEST_F(SimulateTest, EnergyBalanceClosesToAPercent) {
   EXPECT_LT(closure(o, "forced"), kClosureTolerance);
 }
 
-// An interrupted run resumed from its state file ends exactly as the uninterrupted run.
+// An interrupted run resumed from its state file ends exactly as the uninterrupted run: every
+// column and every number, the tallies' too (the resume file holds every tally by name and the
+// exact tally's kept force parts, so the step after the resume books its dissipation as the
+// uninterrupted run does). Forced, on two threads (the resumed run has the same thread chunks),
+// so that the piston and the per-thread sums are in it.
 TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
   SceneOptions o;
   o.fill_mm = 6;
   o.duration_s = 0.06;
+  o.piston = true;
+  o.overweight_g = 10;
+  o.softening = 30;
+  o.threads = 2;
   const Scene scene = MakeScene(o, "resume");
   ASSERT_TRUE(Run(scene, "whole.h5").finished);
-  // Interrupt during the discharge (the fill takes about 0.05 s), then resume.
+  // Interrupt during the discharge (the fill takes about 0.07 s), then resume.
   const SimulateSummary cut =
       Run(scene, "cut.h5", Series("whole.h5").numbers.at("fill_time_s") + 0.03);
   ASSERT_FALSE(cut.finished);
@@ -81,31 +89,23 @@ TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
   EXPECT_FALSE(std::filesystem::exists(ResumeFileFor(dir_ / "cut.h5")));
   const silotwin::Run a = Series("whole.h5"), b = Series("cut.h5");
   ASSERT_EQ(a.rows(), b.rows());
-  // The motion is bit-exact. The exact dissipation tally keeps each contact's last force outside
-  // the engine state, so the first step after the restore only records them: the dissipation of
-  // that one step is missing from the interval holding the resume (W_D_W, W_D_star of one row)
-  // and from the run's total. One step of a ~600-step interval: below 1 % of that row. (Other rows
-  // of these columns may differ by rounding.)
-  int rows_off = 0;
   for (const auto& col : a.columns) {
     const auto& other = b.at(col.name).values;
-    const bool tallied = col.name == "W_D_W" || col.name == "W_D_star";
     for (std::size_t i = 0; i < col.values.size(); ++i) {
-      if (std::isnan(col.values[i])) continue;  // no piston: NaN columns
-      if (tallied && col.values[i] != other[i]) {
-        // beyond rounding (a resumed list may sum its contacts in another order)
-        rows_off += col.name == "W_D_W" &&
-                    std::abs(col.values[i] - other[i]) > 1e-9 * std::abs(col.values[i]);
-        ASSERT_NEAR(other[i], col.values[i], 0.01 * std::abs(col.values[i]))
-            << col.name << " row " << i;
+      if (std::isnan(col.values[i])) {
+        EXPECT_TRUE(std::isnan(other[i])) << col.name << " row " << i;
         continue;
       }
       ASSERT_EQ(col.values[i], other[i]) << col.name << " row " << i;
     }
   }
-  EXPECT_LE(rows_off, 1);
-  // One step of the discharge's ~3,700 in the total: 3e-4 of the dissipation at most.
-  EXPECT_NEAR(a.numbers.at("energy_closure_error"), b.numbers.at("energy_closure_error"), 1e-3);
+  EXPECT_GT(a.at("W_D_W").values.back(), 0) << "the tallies should run";
+  // The discharge's numbers (the fill's differ by design: the cut run reused the first run's
+  // settled packing, so it reports no settling of its own).
+  for (const char* key :
+       {"energy_in_J", "energy_dissipated_J", "energy_delta_kinetic_J", "energy_delta_elastic_J",
+        "energy_removed_kinetic_J", "energy_closure_error", "grains_out", "t_end_s"})
+    EXPECT_EQ(a.numbers.at(key), b.numbers.at(key)) << key;
   // Resuming what is not there, or with another scene, is refused.
   EXPECT_THROW(Run(scene, "none.h5", std::nullopt, true), InputError);
 }

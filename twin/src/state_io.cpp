@@ -1,5 +1,9 @@
 #include "silotwin/twin/state_io.hpp"
 
+#include <array>
+#include <tuple>
+#include <type_traits>
+
 #include <fmt/format.h>
 
 #include "silotwin/core/error.hpp"
@@ -46,22 +50,57 @@ std::vector<T> ReadInts(const h5::Group& g, const std::string& name) {
   return out;
 }
 
-// The tallies by name, so that the file says what each number is.
-template <typename Visit>
-void VisitTallies(dem::Tallies& t, Visit&& visit) {
-  visit("dissipated_normal_J", t.dissipated_normal_J);
-  visit("dissipated_tangential_J", t.dissipated_tangential_J);
-  visit("dissipated_sliding_J", t.dissipated_sliding_J);
-  visit("dissipated_rolling_J", t.dissipated_rolling_J);
-  visit("wall_dissipated_normal_J", t.wall_dissipated_normal_J);
-  visit("wall_dissipated_tangential_J", t.wall_dissipated_tangential_J);
-  visit("wall_dissipated_sliding_J", t.wall_dissipated_sliding_J);
-  visit("wall_dissipated_rolling_J", t.wall_dissipated_rolling_J);
-  visit("work_gravity_J", t.work_gravity_J);
-  visit("work_load_J", t.work_load_J);
-  visit("work_moving_walls_J", t.work_moving_walls_J);
-  visit("elastic_normal_J", t.elastic_normal_J);
-  visit("elastic_tangential_J", t.elastic_tangential_J);
+// The exact tally's kept force parts: fn, ft (4 columns) or the rolling torque (3), written as
+// doubles (exact for the floats they hold).
+std::array<float, 4> Columns(const dem::ContactMemory& m) {
+  return {m.fn_damping, m.ft_damping[0], m.ft_damping[1], m.ft_damping[2]};
+}
+std::array<float, 3> Columns(const dem::RollingMemory& r) { return r; }
+void FromColumns(const double* c, dem::ContactMemory& m) {
+  m.fn_damping = static_cast<float>(c[0]);
+  for (std::size_t k = 0; k < 3; ++k) m.ft_damping[k] = static_cast<float>(c[k + 1]);
+}
+void FromColumns(const double* c, dem::RollingMemory& r) {
+  for (std::size_t k = 0; k < 3; ++k) r[k] = static_cast<float>(c[k]);
+}
+
+template <class Row>
+void WriteFloatRows(const h5::Group& g, const std::string& name, const std::vector<Row>& rows) {
+  constexpr std::size_t kColumns = std::tuple_size_v<decltype(Columns(Row{}))>;
+  std::vector<double> flat;
+  flat.reserve(kColumns * rows.size());
+  for (const Row& r : rows)
+    for (float c : Columns(r)) flat.push_back(c);
+  g.write_matrix(name, flat, rows.size(), kColumns);
+}
+
+template <class Row>
+std::vector<Row> ReadFloatRows(const h5::Group& g, const std::string& name) {
+  constexpr std::size_t kColumns = std::tuple_size_v<decltype(Columns(Row{}))>;
+  std::size_t rows = 0, cols = 0;
+  const std::vector<double> flat = g.read_matrix(name, rows, cols);
+  if (rows > 0 && cols != kColumns)
+    throw InputError(fmt::format("{}/{}: expected an N x {} matrix", g.path(), name, kColumns));
+  std::vector<Row> out(rows);
+  for (std::size_t i = 0; i < rows; ++i) FromColumns(&flat[kColumns * i], out[i]);
+  return out;
+}
+
+// Contact histories of a list: springs and, with the exact tally, its kept force parts.
+void WriteHistory(const h5::Group& g, const std::vector<Vec3>& shear,
+                  const std::vector<dem::ContactMemory>& memory,
+                  const std::vector<dem::RollingMemory>& rolling) {
+  WriteVec3(g, "shear", shear);
+  WriteFloatRows(g, "tally_memory", memory);
+  WriteFloatRows(g, "tally_rolling_memory", rolling);
+}
+
+void ReadHistory(const h5::Group& g, std::vector<Vec3>& shear,
+                 std::vector<dem::ContactMemory>& memory,
+                 std::vector<dem::RollingMemory>& rolling) {
+  shear = ReadVec3(g, "shear");
+  memory = ReadFloatRows<dem::ContactMemory>(g, "tally_memory");
+  rolling = ReadFloatRows<dem::RollingMemory>(g, "tally_rolling_memory");
 }
 
 }  // namespace
@@ -82,12 +121,13 @@ void WriteEngineState(const h5::Group& g, const dem::EngineState& s) {
   WriteInts(g, "material", s.material);
   WriteInts(g, "row_start", s.row_start);
   WriteInts(g, "neighbour", s.neighbour);
-  WriteVec3(g, "shear", s.shear);
+  WriteHistory(g, s.shear, s.memory, s.rolling_memory);
+  g.set_attr("tally_memory_primed", s.tally_memory ? 1.0 : 0.0);
   const h5::Group walls = g.create_group("walls");
   for (std::size_t w = 0; w < s.wall_grain.size(); ++w) {
     const h5::Group wg = walls.create_group(std::to_string(w));
     WriteInts(wg, "grain", s.wall_grain[w]);
-    WriteVec3(wg, "shear", s.wall_shear[w]);
+    WriteHistory(wg, s.wall_shear[w], s.wall_memory[w], s.wall_rolling_memory[w]);
   }
   WriteInts(g, "wall_enabled", s.wall_enabled);
   g.write("wall_off_time_s", s.wall_off_time_s);
@@ -97,10 +137,16 @@ void WriteEngineState(const h5::Group& g, const dem::EngineState& s) {
     bodies.insert(bodies.end(), {b.z_m, b.velocity_m_s, b.contact_force_N});
   g.write_matrix("bodies", bodies, s.bodies.size(), 3);
   g.write("body_z_at_rebuild", s.body_z_at_rebuild);
-  dem::Tallies t = s.tallies;
+  // Every tally by name (the engine's one list of them), so that the file says what each is.
   const h5::Group tg = g.create_group("tallies");
-  VisitTallies(t, [&](const char* name, double& value) { tg.set_attr(name, value); });
-  tg.write("stress_sum", std::vector<double>(t.stress_sum.begin(), t.stress_sum.end()));
+  dem::VisitTallies(
+      [&](const char* name, dem::TallyKind, const auto& value) {
+        if constexpr (std::is_same_v<std::decay_t<decltype(value)>, double>)
+          tg.set_attr(name, value);
+        else
+          tg.write(name, std::vector<double>(value.begin(), value.end()));
+      },
+      s.tallies);
   g.set_attr("wall_moved_m", s.wall_moved_m);
   g.set_attr("forces_valid", s.forces_valid ? 1.0 : 0.0);
 }
@@ -130,13 +176,17 @@ dem::EngineState ReadEngineState(const h5::Group& g) {
   s.material = ReadInts<std::uint8_t>(g, "material");
   s.row_start = ReadInts<std::uint32_t>(g, "row_start");
   s.neighbour = ReadInts<std::uint32_t>(g, "neighbour");
-  s.shear = ReadVec3(g, "shear");
+  ReadHistory(g, s.shear, s.memory, s.rolling_memory);
+  s.tally_memory = attr(g, "tally_memory_primed") != 0;
   const h5::Group walls = g.open_group("walls");
   const std::size_t wall_count = walls.children().size();
+  s.wall_shear.resize(wall_count);
+  s.wall_memory.resize(wall_count);
+  s.wall_rolling_memory.resize(wall_count);
   for (std::size_t w = 0; w < wall_count; ++w) {
     const h5::Group wg = walls.open_group(std::to_string(w));
     s.wall_grain.push_back(ReadInts<std::uint32_t>(wg, "grain"));
-    s.wall_shear.push_back(ReadVec3(wg, "shear"));
+    ReadHistory(wg, s.wall_shear[w], s.wall_memory[w], s.wall_rolling_memory[w]);
   }
   s.wall_enabled = ReadInts<std::uint8_t>(g, "wall_enabled");
   s.wall_off_time_s = g.read_doubles("wall_off_time_s");
@@ -147,11 +197,19 @@ dem::EngineState ReadEngineState(const h5::Group& g) {
     s.bodies.push_back({bodies[3 * b], bodies[3 * b + 1], bodies[3 * b + 2]});
   s.body_z_at_rebuild = g.read_doubles("body_z_at_rebuild");
   const h5::Group tg = g.open_group("tallies");
-  VisitTallies(s.tallies, [&](const char* name, double& value) { value = attr(tg, name); });
-  const std::vector<double> stress = tg.read_doubles("stress_sum");
-  if (stress.size() != 9)
-    throw InputError(fmt::format("{}/stress_sum: expected 9 values", tg.path()));
-  std::copy(stress.begin(), stress.end(), s.tallies.stress_sum.begin());
+  dem::VisitTallies(
+      [&](const char* name, dem::TallyKind, auto& value) {
+        if constexpr (std::is_same_v<std::decay_t<decltype(value)>, double>) {
+          value = attr(tg, name);
+        } else {
+          const std::vector<double> read = tg.read_doubles(name);
+          if (read.size() != value.size())
+            throw InputError(
+                fmt::format("{}/{}: expected {} values", tg.path(), name, value.size()));
+          std::copy(read.begin(), read.end(), value.begin());
+        }
+      },
+      s.tallies);
   s.wall_moved_m = attr(g, "wall_moved_m");
   s.forces_valid = attr(g, "forces_valid") != 0;
   return s;
