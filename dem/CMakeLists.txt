@@ -13,6 +13,8 @@ target_link_libraries(silotwin_dem PUBLIC silotwin_core silotwin_flags PRIVATE f
 if(SILOTWIN_OPENMP AND TARGET OpenMP::OpenMP_CXX)
   target_link_libraries(silotwin_dem PUBLIC OpenMP::OpenMP_CXX)
 endif()
-# The batched pair kernel is a `#pragma omp simd` loop (also without OpenMP); sqrt vectorises only
-# without errno (the engine never reads errno).
-target_compile_options(silotwin_dem PRIVATE -fopenmp-simd -fno-math-errno)
+# The contact law runs as a loop GCC vectorises (forces.cpp). sqrt vectorises only without errno,
+# and the law's selects (Coulomb clamp, ended contacts) are if-converted only when the compiler
+# may evaluate both sides, i.e. without trapping math: the engine reads neither errno nor the
+# floating-point exception flags (its watchdogs test std::isfinite), so neither changes a result.
+target_compile_options(silotwin_dem PRIVATE -fno-math-errno -fno-trapping-math)

@@ -10,6 +10,7 @@
 // go to the thread's ghost buffer; after one barrier each thread adds the ghosts that fall in its
 // chunk, in thread order, and kicks its grains.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <type_traits>
@@ -51,18 +52,21 @@ law::Coefficients LaneCoefficients(const ContactBatch& b, std::uint32_t m,
     return c0;
 }
 
-// The law over a batch, as one SIMD loop (a free function: captured references would keep GCC
-// from hoisting the constants and vectorising). kWall: grain-wall contacts (normal and overlap
-// given; the partner has infinite radius and mass).
+// The law over a batch, as one loop that GCC vectorises (a free function: captured references
+// would keep it from hoisting the constants). Not `#pragma omp simd`: OpenMP's lowering turns the
+// law's structs into per-lane arrays in memory before they are inlined, and the loop then stays
+// scalar; plain auto-vectorisation (the batch's arrays do not overlap: ivdep; the selects need
+// -fno-trapping-math, see dem/CMakeLists.txt) sees only registers. Sums are not reduced here: each
+// lane's share is stored and Accumulate adds them up in lane order, so the sums do not depend on
+// the vector width. kWall: grain-wall contacts (normal and overlap given; the partner has infinite
+// radius and mass).
 template <class V, bool kWall>
-void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0,
-              const BatchParams& prm, BatchSums& sums) {
+void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0_in,
+              const BatchParams& prm_in) {
   using Tally = typename V::Tally;
-  double excess = sums.excess;
-  double normal = 0, tangential = 0, sliding = 0, spring = 0, rolling = 0, el_n = 0, el_t = 0;
-  double s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, s5 = 0, s6 = 0, s7 = 0, s8 = 0;
-#pragma omp simd reduction(max : excess) \
-    reduction(+ : normal, tangential, sliding, spring, rolling, el_n, el_t, s0, s1, s2, s3, s4, s5, s6, s7, s8)
+  const law::Coefficients c0 = c0_in;  // locals: the batch's stores cannot alias them
+  const BatchParams prm = prm_in;
+#pragma GCC ivdep
   for (std::uint32_t m = 0; m < count; ++m) {
     const law::Coefficients c = LaneCoefficients<V>(b, m, c0);
     const double ri = b.ri[m];
@@ -88,8 +92,8 @@ void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0,
     const Vec3 spring_before{b.sx[m], b.sy[m], b.sz[m]};
     const law::Parts p =
         law::Evaluate<typename V::Rolling, typename V::Real>(c, k, spring_before, prm.dt_history);
-    excess = std::max(excess, p.touching ? k.delta - prm.overlap_fraction * rmin
-                                         : -std::numeric_limits<double>::infinity());
+    b.excess[m] = p.touching ? k.delta - prm.overlap_fraction * rmin
+                             : -std::numeric_limits<double>::infinity();
     b.sx[m] = p.spring.x, b.sy[m] = p.spring.y, b.sz[m] = p.spring.z;
     b.fx[m] = p.force.x, b.fy[m] = p.force.y, b.fz[m] = p.force.z;
     b.lx[m] = p.lever.x, b.ly[m] = p.lever.y, b.lz[m] = p.lever.z;
@@ -122,28 +126,40 @@ void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0,
       } else {
         t = law::PowerTally::Of(p, k, prm.dt);
       }
-      normal += t.normal, tangential += t.tangential, sliding += t.sliding;
-      spring += t.spring, rolling += t.rolling;
-      el_n += t.elastic_normal, el_t += t.elastic_tangential;
+      b.t_normal[m] = t.normal, b.t_tangential[m] = t.tangential, b.t_sliding[m] = t.sliding;
+      b.t_spring[m] = t.spring, b.t_rolling[m] = t.rolling;
+      b.t_elastic_n[m] = t.elastic_normal, b.t_elastic_t[m] = t.elastic_tangential;
       // Stress: the lever from the contact point to the centre of each grain in the region.
       double arm;
       if constexpr (kWall)
         arm = b.in_i[m] * (ri - k.delta);
       else
         arm = b.in_i[m] * (ri - 0.5 * k.delta) + b.in_j[m] * (b.rj[m] - 0.5 * k.delta);
-      arm = p.touching ? arm : 0.0;
-      const Vec3 an = k.n * arm;
-      s0 += an.x * p.force.x, s1 += an.x * p.force.y, s2 += an.x * p.force.z;
-      s3 += an.y * p.force.x, s4 += an.y * p.force.y, s5 += an.y * p.force.z;
-      s6 += an.z * p.force.x, s7 += an.z * p.force.y, s8 += an.z * p.force.z;
+      b.arm[m] = p.touching ? arm : 0.0;
+      b.nx[m] = k.n.x, b.ny[m] = k.n.y, b.nz[m] = k.n.z;
     }
   }
+}
+
+// The batch's shares, in lane order: the watchdog's overlap excess and the tallies.
+template <class V>
+void Accumulate(const ContactBatch& b, std::uint32_t count, BatchSums& sums) {
+  double excess = sums.excess;
+  for (std::uint32_t m = 0; m < count; ++m) excess = std::max(excess, b.excess[m]);
   sums.excess = excess;
-  law::LaneTally& t = sums.tally;
-  t.normal += normal, t.tangential += tangential, t.sliding += sliding, t.spring += spring;
-  t.rolling += rolling, t.elastic_normal += el_n, t.elastic_tangential += el_t;
-  const double s[9] = {s0, s1, s2, s3, s4, s5, s6, s7, s8};
-  for (int a = 0; a < 9; ++a) sums.stress[static_cast<std::size_t>(a)] += s[a];
+  if constexpr (V::Tally::kOn) {
+    law::LaneTally& t = sums.tally;
+    std::array<double, 9>& st = sums.stress;
+    for (std::uint32_t m = 0; m < count; ++m) {
+      t.normal += b.t_normal[m], t.tangential += b.t_tangential[m];
+      t.sliding += b.t_sliding[m], t.spring += b.t_spring[m], t.rolling += b.t_rolling[m];
+      t.elastic_normal += b.t_elastic_n[m], t.elastic_tangential += b.t_elastic_t[m];
+      const double n[3] = {b.nx[m] * b.arm[m], b.ny[m] * b.arm[m], b.nz[m] * b.arm[m]};
+      const double f[3] = {b.fx[m], b.fy[m], b.fz[m]};
+      for (std::size_t a = 0; a < 3; ++a)
+        for (std::size_t c = 0; c < 3; ++c) st[3 * a + c] += n[a] * f[c];
+    }
+  }
 }
 
 // A batch's tallies into a thread's sums: grain-grain or grain-wall.
@@ -172,16 +188,21 @@ struct HistoryAccess {
       : spring(h.spring.data<Real>()), memory(h.memory.data()), rolling(h.rolling_memory.data()) {}
 
   // A contact not touching now still needs a lane if it holds history: its spring is cleared
-  // and, with the exact tally, its last step's work is booked.
-  bool holds(std::uint32_t k) const {
+  // and, with the exact tally, its last step's work is booked. Branch-free (1 if any component
+  // is nonzero; -0 counts as zero): the filter runs over every listed pair.
+  std::uint32_t holds(std::uint32_t k) const {
     const Spring& s = spring[k];
-    bool any = s.x != 0 || s.y != 0 || s.z != 0;
+    using Bits = std::conditional_t<std::is_same_v<Real, float>, std::uint32_t, std::uint64_t>;
+    Bits any = std::bit_cast<Bits>(s.x) | std::bit_cast<Bits>(s.y) | std::bit_cast<Bits>(s.z);
     if constexpr (V::Tally::kExact) {
       const ContactMemory& c = memory[k];
-      any = any || c.fn_damping != 0 || c.ft_damping[0] != 0 || c.ft_damping[1] != 0 ||
-            c.ft_damping[2] != 0;
+      const auto m = std::bit_cast<std::uint32_t>(c.fn_damping) |
+                     std::bit_cast<std::uint32_t>(c.ft_damping[0]) |
+                     std::bit_cast<std::uint32_t>(c.ft_damping[1]) |
+                     std::bit_cast<std::uint32_t>(c.ft_damping[2]);
+      any |= static_cast<Bits>(m) << (8 * sizeof(Bits) - 32);
     }
-    return any;
+    return static_cast<std::uint32_t>((any << 1) != 0);
   }
   void gather(ContactBatch& b, std::uint32_t m, std::uint32_t k) const {
     const Spring& s = spring[k];
@@ -282,7 +303,8 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
         b.in_j[m] = in_region(xp[j]) ? 1.0 : 0.0;
       }
     }
-    RunBatch<V, false>(b, n, c0, prm, sums);
+    RunBatch<V, false>(b, n, c0, prm);
+    Accumulate<V>(b, n, sums);
     for (std::uint32_t m = 0; m < n; ++m) {  // scatter in list order
       const std::uint32_t i = b.i[m], j = b.j[m];
       hist.scatter(b, m, b.k[m]);
@@ -316,7 +338,7 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
       const bool touch = Norm2(d) < rsum * rsum;
       b.k[n] = k, b.i[n] = i, b.j[n] = j;
       b.dx[n] = d.x, b.dy[n] = d.y, b.dz[n] = d.z;
-      n += touch || hist.holds(k);
+      n += static_cast<std::uint32_t>(touch) | hist.holds(k);
       if (n == kLanes) flush();
     }
   }
@@ -367,7 +389,8 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
         b.odelta[m] = ri - before.distance;
       }
     }
-    RunBatch<V, true>(b, n, c0, prm, sums);
+    RunBatch<V, true>(b, n, c0, prm);
+    Accumulate<V>(b, n, sums);
     for (std::uint32_t m = 0; m < n; ++m) {
       const std::uint32_t i = b.i[m];
       hist.scatter(b, m, b.k[m]);
@@ -388,7 +411,7 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
     b.k[n] = k, b.i[n] = i;
     b.dx[n] = wd.normal.x, b.dy[n] = wd.normal.y, b.dz[n] = wd.normal.z;
     b.delta[n] = delta;
-    n += delta > 0 || hist.holds(k);
+    n += static_cast<std::uint32_t>(delta > 0) | hist.holds(k);
     if (n == kLanes) flush();
   }
   flush();
