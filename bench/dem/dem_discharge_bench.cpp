@@ -49,13 +49,18 @@ int main(int argc, char** argv) {
   std::string packing;
   int threads = 1, steps = 10000;
   double orifice_mm = 6.0, mu = 0.5;
-  bool tallies = false;
+  std::string tallies = "none", springs = "float";
   app.add_option("--packing", packing, "x y z r file (metres)")->required();
   app.add_option("--threads", threads, "OpenMP threads");
   app.add_option("--steps", steps, "steps to time");
   app.add_option("--orifice-mm", orifice_mm, "orifice diameter");
   app.add_option("--mu", mu, "friction");
-  app.add_flag("--tallies", tallies, "enable the energy/stress tallies");
+  app.add_option("--tallies", tallies,
+                 "energy/stress tallies: none, power (first order) or exact (what `silotwin "
+                 "simulate` uses for its energy balance)")
+      ->check(CLI::IsMember({"none", "power", "exact"}));
+  app.add_option("--springs", springs, "tangential springs stored in float or double precision")
+      ->check(CLI::IsMember({"float", "double"}));
   CLI11_PARSE(app, argc, argv);
 
   const auto spheres = ReadPacking(packing);
@@ -68,6 +73,7 @@ int main(int argc, char** argv) {
   s.threads = threads;
   s.gravity = {0, 0, -9.81};
   s.expected_impact_speed_m_s = 1.0;
+  s.springs = springs == "double" ? SpringPrecision::kDouble : SpringPrecision::kFloat;
   Engine e(s);
   Material glass;
   glass.young_Pa = 70e6;
@@ -90,7 +96,8 @@ int main(int argc, char** argv) {
     g.material = mat;
     e.add_grain(g);
   }
-  e.enable_tallies(tallies);
+  if (tallies != "none")
+    e.enable_tallies(true, tallies == "exact" ? TallyMode::kExact : TallyMode::kPower);
   const std::size_t n0 = e.size();
   auto below_box = [](const GrainView& g) { return g.position.z < -0.005; };
   const auto start = std::chrono::steady_clock::now();

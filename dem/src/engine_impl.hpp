@@ -147,11 +147,12 @@ struct alignas(64) ContactBatch {
   double fx[kLanes], fy[kLanes], fz[kLanes];                  // force on i
   double lx[kLanes], ly[kLanes], lz[kLanes];                  // n x F_t
   double rx[kLanes], ry[kLanes], rz[kLanes];                  // rolling torque m
-  double excess[kLanes];  // overlap beyond the watchdog's limit (-inf: not touching)
-  // tallies: each lane's share, summed in lane order afterwards
-  double t_normal[kLanes], t_tangential[kLanes], t_sliding[kLanes], t_spring[kLanes];
-  double t_rolling[kLanes], t_elastic_n[kLanes], t_elastic_t[kLanes];
-  double arm[kLanes], nx[kLanes], ny[kLanes], nz[kLanes];  // stress: lever length, normal
+  // Accumulators per lane slot over a pass (forces.cpp: RunBatch, Collect): the largest overlap
+  // beyond the watchdog's limit, and the tallies (dissipation by mechanism, elastic energies,
+  // stress sum).
+  static constexpr std::size_t kSums = 16;
+  double acc_excess[kLanes];
+  double acc[kSums][kLanes];
 };
 
 struct alignas(64) ThreadScratch {

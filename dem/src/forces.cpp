@@ -36,7 +36,7 @@ struct BatchParams {
   double dt_history, dt, overlap_fraction;
 };
 
-// What a batch adds up: the watchdog's overlap excess and the tallies.
+// What a pass over a list adds up: the watchdog's overlap excess and the tallies.
 struct BatchSums {
   double excess = -std::numeric_limits<double>::infinity();
   law::LaneTally tally;
@@ -57,9 +57,10 @@ law::Coefficients LaneCoefficients(const ContactBatch& b, std::uint32_t m,
 // law's structs into per-lane arrays in memory before they are inlined, and the loop then stays
 // scalar; plain auto-vectorisation (the batch's arrays do not overlap: ivdep; the selects need
 // -fno-trapping-math, see dem/CMakeLists.txt) sees only registers. Sums are not reduced here: each
-// lane's share is stored and Accumulate adds them up in lane order, so the sums do not depend on
-// the vector width. kWall: grain-wall contacts (normal and overlap given; the partner has infinite
-// radius and mass).
+// lane adds its share to the batch's accumulator of its lane slot (element-wise, so it
+// vectorises without reordering a sum), and Collect adds the slots up in order at the end of the
+// pass: the sums do not depend on the vector width. kWall: grain-wall contacts (normal and
+// overlap given; the partner has infinite radius and mass).
 template <class V, bool kWall>
 void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0_in,
               const BatchParams& prm_in) {
@@ -92,8 +93,9 @@ void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0_
     const Vec3 spring_before{b.sx[m], b.sy[m], b.sz[m]};
     const law::Parts p =
         law::Evaluate<typename V::Rolling, typename V::Real>(c, k, spring_before, prm.dt_history);
-    b.excess[m] = p.touching ? k.delta - prm.overlap_fraction * rmin
-                             : -std::numeric_limits<double>::infinity();
+    const double excess = p.touching ? k.delta - prm.overlap_fraction * rmin
+                                     : -std::numeric_limits<double>::infinity();
+    b.acc_excess[m] = std::max(b.acc_excess[m], excess);
     b.sx[m] = p.spring.x, b.sy[m] = p.spring.y, b.sz[m] = p.spring.z;
     b.fx[m] = p.force.x, b.fy[m] = p.force.y, b.fz[m] = p.force.z;
     b.lx[m] = p.lever.x, b.ly[m] = p.lever.y, b.lz[m] = p.lever.z;
@@ -126,40 +128,40 @@ void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0_
       } else {
         t = law::PowerTally::Of(p, k, prm.dt);
       }
-      b.t_normal[m] = t.normal, b.t_tangential[m] = t.tangential, b.t_sliding[m] = t.sliding;
-      b.t_spring[m] = t.spring, b.t_rolling[m] = t.rolling;
-      b.t_elastic_n[m] = t.elastic_normal, b.t_elastic_t[m] = t.elastic_tangential;
+      b.acc[0][m] += t.normal, b.acc[1][m] += t.tangential, b.acc[2][m] += t.sliding;
+      b.acc[3][m] += t.spring, b.acc[4][m] += t.rolling;
+      b.acc[5][m] += t.elastic_normal, b.acc[6][m] += t.elastic_tangential;
       // Stress: the lever from the contact point to the centre of each grain in the region.
       double arm;
       if constexpr (kWall)
         arm = b.in_i[m] * (ri - k.delta);
       else
         arm = b.in_i[m] * (ri - 0.5 * k.delta) + b.in_j[m] * (b.rj[m] - 0.5 * k.delta);
-      b.arm[m] = p.touching ? arm : 0.0;
-      b.nx[m] = k.n.x, b.ny[m] = k.n.y, b.nz[m] = k.n.z;
+      const Vec3 an = k.n * (p.touching ? arm : 0.0);
+      b.acc[7][m] += an.x * p.force.x, b.acc[8][m] += an.x * p.force.y;
+      b.acc[9][m] += an.x * p.force.z, b.acc[10][m] += an.y * p.force.x;
+      b.acc[11][m] += an.y * p.force.y, b.acc[12][m] += an.y * p.force.z;
+      b.acc[13][m] += an.z * p.force.x, b.acc[14][m] += an.z * p.force.y;
+      b.acc[15][m] += an.z * p.force.z;
     }
   }
 }
 
-// The batch's shares, in lane order: the watchdog's overlap excess and the tallies.
-template <class V>
-void Accumulate(const ContactBatch& b, std::uint32_t count, BatchSums& sums) {
-  double excess = sums.excess;
-  for (std::uint32_t m = 0; m < count; ++m) excess = std::max(excess, b.excess[m]);
-  sums.excess = excess;
-  if constexpr (V::Tally::kOn) {
-    law::LaneTally& t = sums.tally;
-    std::array<double, 9>& st = sums.stress;
-    for (std::uint32_t m = 0; m < count; ++m) {
-      t.normal += b.t_normal[m], t.tangential += b.t_tangential[m];
-      t.sliding += b.t_sliding[m], t.spring += b.t_spring[m], t.rolling += b.t_rolling[m];
-      t.elastic_normal += b.t_elastic_n[m], t.elastic_tangential += b.t_elastic_t[m];
-      const double n[3] = {b.nx[m] * b.arm[m], b.ny[m] * b.arm[m], b.nz[m] * b.arm[m]};
-      const double f[3] = {b.fx[m], b.fy[m], b.fz[m]};
-      for (std::size_t a = 0; a < 3; ++a)
-        for (std::size_t c = 0; c < 3; ++c) st[3 * a + c] += n[a] * f[c];
-    }
+// The accumulators' slots, added up in order, then cleared for the next pass.
+void Collect(ContactBatch& b, bool tallies, BatchSums& sums) {
+  for (std::uint32_t m = 0; m < kLanes; ++m) sums.excess = std::max(sums.excess, b.acc_excess[m]);
+  std::fill(std::begin(b.acc_excess), std::end(b.acc_excess),
+            -std::numeric_limits<double>::infinity());
+  if (!tallies) return;
+  double total[ContactBatch::kSums] = {};
+  for (std::size_t q = 0; q < ContactBatch::kSums; ++q) {
+    for (std::uint32_t m = 0; m < kLanes; ++m) total[q] += b.acc[q][m];
+    std::fill(std::begin(b.acc[q]), std::end(b.acc[q]), 0.0);
   }
+  law::LaneTally& t = sums.tally;
+  t.normal += total[0], t.tangential += total[1], t.sliding += total[2], t.spring += total[3];
+  t.rolling += total[4], t.elastic_normal += total[5], t.elastic_tangential += total[6];
+  for (std::size_t a = 0; a < 9; ++a) sums.stress[a] += total[7 + a];
 }
 
 // A batch's tallies into a thread's sums: grain-grain or grain-wall.
@@ -304,7 +306,6 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
       }
     }
     RunBatch<V, false>(b, n, c0, prm);
-    Accumulate<V>(b, n, sums);
     for (std::uint32_t m = 0; m < n; ++m) {  // scatter in list order
       const std::uint32_t i = b.i[m], j = b.j[m];
       hist.scatter(b, m, b.k[m]);
@@ -343,6 +344,7 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
     }
   }
   flush();
+  Collect(b, V::Tally::kOn, sums);
   s.overlap_excess = std::max(s.overlap_excess, sums.excess);
   if constexpr (V::Tally::kOn) Book(sums, false, s.tally);
 }
@@ -390,7 +392,6 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
       }
     }
     RunBatch<V, true>(b, n, c0, prm);
-    Accumulate<V>(b, n, sums);
     for (std::uint32_t m = 0; m < n; ++m) {
       const std::uint32_t i = b.i[m];
       hist.scatter(b, m, b.k[m]);
@@ -415,6 +416,7 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
     if (n == kLanes) flush();
   }
   flush();
+  Collect(b, V::Tally::kOn, sums);
   s.overlap_excess = std::max(s.overlap_excess, sums.excess);
   s.wall_force[wall_index] += total;
   if constexpr (V::Tally::kOn) {
@@ -435,7 +437,11 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
     s.wall_force.assign(walls.size(), Vec3{});
     s.overlap_excess = -std::numeric_limits<double>::infinity();
     s.first_bad = kNoIndex;
-    if (s.batch.empty()) s.batch.resize(1);
+    if (s.batch.empty()) {
+      s.batch.resize(1);
+      BatchSums discard;
+      Collect(s.batch.front(), true, discard);  // clears the accumulators
+    }
   }
 #pragma omp parallel num_threads(nt)
   {
