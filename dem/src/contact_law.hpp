@@ -13,7 +13,8 @@
 //   s <- (s + v_t dt) projected on the tangent plane;  F_t = -kt s - gamma_t v_t,
 //   or, if kt |s| > mu |F_n|: s <- s mu |F_n| / (kt |s|) and F_t = -kt s (no damping while sliding).
 //
-// Tallies come in two variants. PowerTally (first order in dt) multiplies each contact's
+// Tallies come in three variants. BalanceTally only sums the elastic energies: the engine takes
+// the dissipation from the energy balance. PowerTally (first order in dt) multiplies each contact's
 // dissipative power at the mid-step velocities by dt. ExactTally takes every contact force part's
 // work over the step with the trapezoid rule on the contact's relative displacement, which is what
 // velocity Verlet's kicks add up to exactly: for each grain
@@ -155,12 +156,28 @@ struct LaneTally {
 struct NoTally {
   static constexpr bool kOn = false;
   static constexpr bool kExact = false;
+  static constexpr bool kMovingWallWork = false;
+};
+
+// The energy balance's part at the contacts: the elastic energies (the dissipation is what the
+// balance leaves, booked by the engine per step).
+struct BalanceTally {
+  static constexpr bool kOn = true;
+  static constexpr bool kExact = false;
+  static constexpr bool kMovingWallWork = false;  // the bodies' kinetic energy is in the balance
+  static LaneTally Of(const Parts& p, const Contact& k, double) {
+    LaneTally t;
+    t.elastic_normal = 0.4 * p.fn_elastic * (p.touching ? k.delta : 0.0);
+    t.elastic_tangential = 0.5 * p.kt * Norm2(p.spring);
+    return t;
+  }
 };
 
 // First order: each contact's dissipative power at the mid-step velocities, times dt.
 struct PowerTally {
   static constexpr bool kOn = true;
   static constexpr bool kExact = false;
+  static constexpr bool kMovingWallWork = true;
   static LaneTally Of(const Parts& p, const Contact& k, double dt) {
     LaneTally t;
     t.normal = p.gamman * p.vn * p.vn * dt;
@@ -193,6 +210,7 @@ struct Before {
 struct ExactTally {
   static constexpr bool kOn = true;
   static constexpr bool kExact = true;
+  static constexpr bool kMovingWallWork = false;  // a contact's work takes both sides' motion
   static LaneTally Of(const Parts& p, const Contact& k, const Before& b, double dt) {
     const double h = 0.5 * dt;
     const double vn_before = Dot(k.vr, b.n);

@@ -186,13 +186,15 @@ void Engine::enable_tallies(bool on, TallyMode mode) {
   m.tallies_on = on;
   m.tally_mode = mode;
   m.constants_dirty = true;
-  // Memories restored with a state (restore_state, then enable_tallies) carry on; otherwise the
-  // exact tally starts afresh: its first step only records the forces.
-  const bool restored = m.memory_primed && m.history.memory.size() == m.neighbour.size();
-  if (was_exact != m.exact() && !(m.exact() && restored)) {
+  // The tally's record of the last step carries on when it is for this mode (also one restored
+  // with a state: restore_state, then enable_tallies); otherwise the tally starts afresh, its
+  // first step only recording.
+  const bool kept = on && m.memory_primed && m.primed_mode == mode &&
+                    (mode != TallyMode::kExact || m.history.memory.size() == m.neighbour.size());
+  if (!kept) m.memory_primed = false;
+  if (was_exact && !m.exact()) {
     m.history.release_memory();
     for (auto& wall : m.walls) wall.history.release_memory();
-    m.memory_primed = false;
   }
 }
 void Engine::reset_tallies() {
@@ -231,6 +233,7 @@ std::size_t Engine::remove_grains(std::span<const std::size_t> indices,
   }
   // Make sure the list exists for the grains present (history transfer needs it), then compact.
   if (m.constants_dirty) m.refresh_constants();
+  if (m.balance() && m.memory_primed) m.unbook_removed(keep);
   // The forces move with the grains, so the next step's first kick uses the forces its
   // predecessor's second kick used (velocity Verlet stays consistent, and so does the exact
   // tally); contacts of a removed grain act on their partners for that half kick.
@@ -255,10 +258,16 @@ void Engine::step() {
   if (!m.forces_valid) {
     if (m.list_dirty) m.rebuild(nullptr);
     m.ensure_memory();
+    if (m.tallies_on) m.in_stress_region.resize(m.x.size()), m.mark_stress_region(0, m.x.size());
     (m.*m.force_fn)(0.0, false);  // forces of the current state; springs not advanced
     m.check_watchdogs_after_forces();
+    if (m.balance()) m.book_balance(0, 0, false);
     m.forces_valid = true;
   }
+  // kBalance: the work put in so far and the energy now (the force pass replaces the latter).
+  const double work_before = m.tallies.work_gravity_J + m.tallies.work_load_J;
+  const double energy_before =
+      m.tallies.verlet_kinetic_J + m.tallies.elastic_normal_J + m.tallies.elastic_tangential_J;
   m.integrate_first();
   m.time += m.settings.dt_s;
   ++m.steps;
@@ -270,6 +279,7 @@ void Engine::step() {
   (m.*m.force_fn)(m.settings.dt_s, true);
   m.finish_bodies();
   m.check_watchdogs_after_forces();
+  if (m.balance()) m.book_balance(work_before, energy_before, true);
   m.forces_valid = true;
   if (m.settings.watchdog_every > 0 &&
       m.steps % static_cast<std::uint64_t>(m.settings.watchdog_every) == 0)
@@ -338,18 +348,8 @@ double Engine::kinetic_energy_J() const {
 }
 double Engine::verlet_kinetic_energy_J() const {
   const Impl& m = *impl_;
-  const double c = m.settings.dt_s * m.settings.dt_s / 8.0;
-  const Vec3 g = m.settings.gravity;
-  double e = kinetic_energy_J();
-  for (std::size_t i = 0; i < m.x.size(); ++i) {
-    const Vec3 total = m.f[i] + g * (1.0 / m.inv_mass[i]);
-    e -= c * (Norm2(total) * m.inv_mass[i] + Norm2(m.torque[i]) * m.inv_inertia[i]);
-  }
-  for (const auto& b : m.bodies) {
-    if (b.spec.fixed) continue;
-    const double force = b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * g.z;
-    e -= c * force * force / b.spec.mass_kg;
-  }
+  double e = m.verlet_kinetic_of_bodies();
+  for (std::size_t i = 0; i < m.x.size(); ++i) e += m.verlet_kinetic(i);
   return e;
 }
 

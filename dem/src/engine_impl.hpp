@@ -100,11 +100,12 @@ struct History {
     spring.release();
     release_memory();
   }
-  // Becomes the entries from[k] of `old` (kNoIndex: a new contact, no history), in order; an
-  // entry with the top bit set is seen from the other grain (the pair's order flipped). The
-  // exact tally's memories come along when `memories` (and the rolling torques when `rolling`).
-  void carry(const History& old, const std::vector<std::uint32_t>& from, bool memories,
-             bool rolling);
+  // For a list rebuilt from `old`: the same spring precision, room for n entries.
+  void reserve_like(const History& old, std::size_t n, bool memories, bool rolling);
+  // Appends entry `from` of `old` (kNoIndex: a new contact, no history); with the top bit set it
+  // is seen from the other grain (the pair's order flipped). The exact tally's memories come
+  // along when `memories` (and the rolling torques when `rolling`).
+  void append(const History& old, std::uint32_t from, bool memories, bool rolling);
 };
 
 struct WallData {
@@ -159,6 +160,7 @@ struct alignas(64) ThreadScratch {
   std::vector<Vec3> ghost_force, ghost_torque;  // forces on grains beyond this thread's chunk
   double overlap_excess = 0;                    // max over contacts of delta - fraction * r_min
   double work = 0;                              // integrator partial sum (work of gravity)
+  double kinetic = 0;  // kBalance: the chunk's velocity-Verlet kinetic energy after the kick
   double max_disp2 = 0;
   std::uint32_t first_bad = kNoIndex;
   Tallies tally;  // this step's sums of the thread's contacts
@@ -199,10 +201,13 @@ struct Engine::Impl {
   bool step_checked = false;
   bool tallies_on = false;
   TallyMode tally_mode = TallyMode::kPower;
-  // Exact tally: the contact memories hold the last evaluation's force parts (else the next
-  // evaluation only records them).
+  // The tally's record of the last step is valid for primed_mode (kExact: the contact memories
+  // hold the last evaluation's force parts; kBalance: the kinetic and elastic energies in
+  // `tallies` are those of the state now); else the next evaluation only records it.
   bool memory_primed = false;
+  TallyMode primed_mode = TallyMode::kExact;
   StressRegion region;
+  std::vector<std::uint8_t> in_stress_region;  // tallies on: per grain, at the positions now
   Tallies tallies;
   // Computed when asked for (contact_counts()), valid until the next step or list change.
   mutable std::vector<std::uint16_t> contact_counts;
@@ -218,6 +223,7 @@ struct Engine::Impl {
   int threads() const { return std::max(1, settings.threads); }
   bool mixed() const { return materials.size() > 1; }
   bool exact() const { return tallies_on && tally_mode == TallyMode::kExact; }
+  bool balance() const { return tallies_on && tally_mode == TallyMode::kBalance; }
   bool rolling() const { return settings.rolling == RollingModel::kCdt; }
 
   // ---- forces.cpp ----
@@ -245,6 +251,18 @@ struct Engine::Impl {
   void integrate_first();
   void second_kick(int t);
   void finish_bodies();
+  // Grain i's part of verlet_kinetic_energy_J: 1/2 m v^2 + 1/2 I w^2 - dt^2/8 (|F|^2/m + |T|^2/I),
+  // F and T the total force and torque of the last evaluation: the kinetic energy velocity Verlet
+  // changes by exactly the trapezoid work of the forces.
+  double verlet_kinetic(std::size_t i) const {
+    const double c = settings.dt_s * settings.dt_s / 8.0;
+    const Vec3 total = f[i] + settings.gravity * (1.0 / inv_mass[i]);
+    return 0.5 * Norm2(v[i]) / inv_mass[i] + 0.5 * Norm2(w[i]) / inv_inertia[i] -
+           c * (Norm2(total) * inv_mass[i] + Norm2(torque[i]) * inv_inertia[i]);
+  }
+  double verlet_kinetic_of_bodies() const;
+  void book_balance(double work_before, double energy_before, bool step_taken);
+  void unbook_removed(const std::vector<std::uint8_t>& keep);
   void check_watchdogs_after_forces();
   void check_speed_and_energy();
   StepCheck check_step() const;
@@ -259,6 +277,14 @@ struct Engine::Impl {
     return {0, 0, bodies[static_cast<std::size_t>(body)].state.velocity_m_s};
   }
   std::string where(std::size_t i) const;
+  void mark_stress_region(std::size_t begin, std::size_t end) {  // branch-free: vectorisable
+    const double r2 = region.radius * region.radius;
+    for (std::size_t i = begin; i < end; ++i) {
+      const double dx = x[i].x - region.center_x, dy = x[i].y - region.center_y;
+      in_stress_region[i] = static_cast<std::uint8_t>(
+          (x[i].z >= region.z_min) & (x[i].z <= region.z_max) & (dx * dx + dy * dy <= r2));
+    }
+  }
   bool in_region(const Vec3& p) const {
     const double dx = p.x - region.center_x, dy = p.y - region.center_y;
     return p.z >= region.z_min && p.z <= region.z_max &&

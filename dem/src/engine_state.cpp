@@ -13,7 +13,8 @@ std::size_t Engine::allocated_bytes() const {
   std::size_t b = Bytes(m.x) + Bytes(m.v) + Bytes(m.w) + Bytes(m.f) + Bytes(m.torque) +
                   Bytes(m.x_ref) + Bytes(m.radius) + Bytes(m.inv_mass) + Bytes(m.inv_inertia) +
                   Bytes(m.id) + Bytes(m.material) + Bytes(m.row_start) + Bytes(m.neighbour) +
-                  m.history.bytes() + Bytes(m.contact_counts) + Bytes(m.chunk) + Bytes(m.pair);
+                  m.history.bytes() + Bytes(m.contact_counts) + Bytes(m.in_stress_region) +
+                  Bytes(m.chunk) + Bytes(m.pair);
   for (const auto& wall : m.walls)
     b += Bytes(wall.grain) + wall.history.bytes() + Bytes(wall.constants) + sizeof(WallData);
   for (const auto& s : m.scratch)
@@ -64,12 +65,14 @@ EngineState Engine::save_state() const {
   const bool has_list = !m.list_dirty && m.listed_grains == m.x.size();
   // The exact tally's memories, when they hold the last step's forces (else the resumed run
   // records them afresh, as this one would).
-  const bool memories = has_list && m.exact() && m.memory_primed;
+  const bool memories =
+      has_list && m.exact() && m.memory_primed && m.primed_mode == TallyMode::kExact;
   if (has_list) {
     s.row_start = m.row_start, s.neighbour = m.neighbour, s.shear = m.history.spring.values();
     if (memories) s.memory = m.history.memory, s.rolling_memory = m.history.rolling_memory;
   }
   s.tally_memory = memories;
+  s.tally_memory_mode = TallyMode::kExact;
   for (const auto& wall : m.walls) {
     s.wall_grain.push_back(wall.grain);
     s.wall_shear.push_back(wall.history.spring.values());
@@ -87,6 +90,9 @@ EngineState Engine::save_state() const {
   s.tallies = m.tallies;
   s.wall_moved_m = m.wall_moved;
   s.forces_valid = m.forces_valid && has_list;
+  // kBalance: its record (kinetic and elastic energy in the tallies) holds while the forces do.
+  if (m.balance() && m.memory_primed && m.primed_mode == TallyMode::kBalance && s.forces_valid)
+    s.tally_memory = true, s.tally_memory_mode = TallyMode::kBalance;
   return s;
 }
 
@@ -181,6 +187,7 @@ void Engine::restore_state(const EngineState& s) {
   // the tallies are enabled after the restore); else (saved without the exact tally, or without a
   // list) the first step only records them.
   m.memory_primed = has_list && s.tally_memory;
+  m.primed_mode = s.tally_memory_mode;
   m.counts_valid = false;
   m.step_checked = false;
 }

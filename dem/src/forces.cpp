@@ -126,7 +126,7 @@ void RunBatch(ContactBatch& b, std::uint32_t count, const law::Coefficients& c0_
         if constexpr (V::Rolling::kOn)
           b.mrx[m] = p.rolling.x, b.mry[m] = p.rolling.y, b.mrz[m] = p.rolling.z;
       } else {
-        t = law::PowerTally::Of(p, k, prm.dt);
+        t = Tally::Of(p, k, prm.dt);
       }
       b.acc[0][m] += t.normal, b.acc[1][m] += t.tangential, b.acc[2][m] += t.sliding;
       b.acc[3][m] += t.spring, b.acc[4][m] += t.rolling;
@@ -301,8 +301,8 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
       hist.gather(b, m, b.k[m]);
       if constexpr (V::kMixed) GatherCoefficients<V>(b, m, pair[material[i] * nm + material[j]]);
       if constexpr (V::Tally::kOn) {
-        b.in_i[m] = in_region(xp[i]) ? 1.0 : 0.0;
-        b.in_j[m] = in_region(xp[j]) ? 1.0 : 0.0;
+        b.in_i[m] = in_stress_region[i];
+        b.in_j[m] = in_stress_region[j];
       }
     }
     RunBatch<V, false>(b, n, c0, prm);
@@ -384,7 +384,7 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
       if constexpr (V::Rolling::kOn) b.qx[m] = w[i].x, b.qy[m] = w[i].y, b.qz[m] = w[i].z;
       hist.gather(b, m, b.k[m]);
       if constexpr (V::kMixed) GatherCoefficients<V>(b, m, wall.constants[material[i]]);
-      if constexpr (V::Tally::kOn) b.in_i[m] = in_region(x[i]) ? 1.0 : 0.0;
+      if constexpr (V::Tally::kOn) b.in_i[m] = in_stress_region[i];
       if constexpr (V::Tally::kExact) {  // the contact one step back
         const WallDistance before = Distance(g, x[i] - dt * v[i], dz - dt * vw.z);
         b.ox[m] = before.normal.x, b.oy[m] = before.normal.y, b.oz[m] = before.normal.z;
@@ -421,8 +421,7 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
   s.wall_force[wall_index] += total;
   if constexpr (V::Tally::kOn) {
     Book(sums, true, s.tally);
-    // (exact tally: the contact's work already takes the wall's displacement)
-    if constexpr (!V::Tally::kExact) s.tally.work_moving_walls_J -= Dot(total, vw) * dt;
+    if constexpr (V::Tally::kMovingWallWork) s.tally.work_moving_walls_J -= Dot(total, vw) * dt;
   }
 }
 
@@ -482,7 +481,7 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
     // Exact tally: a set-up pass (no step taken) and the first pass after the memories were reset
     // only record the forces.
     merge_thread_sums(dt_history > 0 && (!V::Tally::kExact || memory_primed));
-    if constexpr (V::Tally::kExact) memory_primed = true;
+    if constexpr (V::Tally::kExact) memory_primed = true, primed_mode = TallyMode::kExact;
   }
   counts_valid = false;
 }
@@ -504,6 +503,51 @@ void Engine::Impl::merge_thread_sums(bool accumulate) {
       tallies, step);
 }
 
+// kBalance: grains about to be removed carry their velocity-Verlet kinetic energy and their
+// contacts' elastic energy out of the system, not into the dissipation. (The stiffnesses come
+// from the law itself; the springs are the stored ones, as in the last step's elastic energy.)
+void Engine::Impl::unbook_removed(const std::vector<std::uint8_t>& keep) {
+  if (!forces_valid) return;  // the next step starts the balance afresh anyway
+  double kinetic = 0, elastic_n = 0, elastic_t = 0;
+  for (std::size_t i = 0; i < x.size(); ++i)
+    if (!keep[i]) kinetic += verlet_kinetic(i);
+  auto book = [&](const ContactConstants& cc, const Vec3& n, double delta, double reff,
+                  const Vec3& spring) {
+    law::Contact k{n, delta, reff, 1.0, {}, {}, {}};
+    const law::Parts p =
+        law::Evaluate<law::NoRolling, double>(law::CoefficientsOf(cc), k, spring, 0.0);
+    elastic_n += 0.4 * p.fn_elastic * delta;
+    elastic_t += 0.5 * p.kt * Norm2(spring);
+  };
+  const std::size_t nm = materials.size();
+  for (std::size_t i = 0; i < listed_grains; ++i)
+    for (std::uint32_t k = row_start[i]; k < row_start[i + 1]; ++k) {
+      const std::uint32_t j = neighbour[k];
+      if (keep[i] && keep[j]) continue;
+      const Vec3 d = x[i] - x[j];
+      const double r = Norm(d), delta = radius[i] + radius[j] - r;
+      if (delta > 0)
+        book(pair[material[i] * nm + material[j]], d * (1.0 / r), delta,
+             radius[i] * radius[j] / (radius[i] + radius[j]), history.spring.get(k));
+    }
+  for (const WallData& wall : walls) {
+    if (!wall.enabled) continue;
+    const double dz = body_dz(wall.body);
+    for (std::size_t k = 0; k < wall.grain.size(); ++k) {
+      const std::uint32_t i = wall.grain[k];
+      if (keep[i]) continue;
+      const WallDistance wd =
+          std::visit([&](const auto& g) { return Distance(g, x[i], dz); }, wall.geometry);
+      const double delta = radius[i] - wd.distance;
+      if (delta > 0)
+        book(wall.constants[material[i]], wd.normal, delta, radius[i], wall.history.spring.get(k));
+    }
+  }
+  tallies.verlet_kinetic_J -= kinetic;
+  tallies.elastic_normal_J -= elastic_n;
+  tallies.elastic_tangential_J -= elastic_t;
+}
+
 // ------------------------------------------------------------------------------------------------
 // Law selection: one compiled variant per rolling model, tally, spring precision and material
 // count.
@@ -522,6 +566,7 @@ template <class Rolling>
 Engine::Impl::ForceFn PickTally(bool on, TallyMode mode, bool single, bool mixed) {
   if (!on) return PickPrecision<Rolling, law::NoTally>(single, mixed);
   if (mode == TallyMode::kExact) return PickPrecision<Rolling, law::ExactTally>(single, mixed);
+  if (mode == TallyMode::kBalance) return PickPrecision<Rolling, law::BalanceTally>(single, mixed);
   return PickPrecision<Rolling, law::PowerTally>(single, mixed);
 }
 }  // namespace
@@ -560,7 +605,7 @@ void Engine::Impl::ensure_memory() {
   auto fit = [&](History& h, std::size_t n) {
     if (!exact()) {
       h.release_memory();
-      memory_primed = false;
+      if (primed_mode == TallyMode::kExact) memory_primed = false;
       return;
     }
     if (h.memory.size() != n) {

@@ -44,19 +44,22 @@ void Engine::Impl::integrate_first() {
   const Vec3 g = settings.gravity;
   const int nt = threads();
   const bool tally = tallies_on;
+  if (tally) in_stress_region.resize(x.size());
 #pragma omp parallel num_threads(nt)
   {
     const int t = ThreadId();
     ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
     double max_d2 = 0, work = 0;
+    const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
     const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
-    for (std::uint32_t i = chunk[static_cast<std::size_t>(t)]; i < end; ++i) {
+    for (std::uint32_t i = begin; i < end; ++i) {
       v[i] += half * (f[i] * inv_mass[i] + g);
       x[i] += dt * v[i];
       w[i] += (half * inv_inertia[i]) * torque[i];
       max_d2 = std::max(max_d2, Norm2(x[i] - x_ref[i]));
       if (tally) work += Dot(g, v[i]) / inv_mass[i];
     }
+    if (tally) mark_stress_region(begin, end);
     s.max_disp2 = max_d2;
     s.work = work * dt;
   }
@@ -82,7 +85,7 @@ void Engine::Impl::integrate_first() {
 }
 
 // Second half kick of thread t's chunk (inside the force evaluation's parallel region), with the
-// check for non-finite state.
+// check for non-finite state and, for kBalance, the chunk's velocity-Verlet kinetic energy.
 void Engine::Impl::second_kick(int t) {
   const double half = 0.5 * settings.dt_s;
   const Vec3 g = settings.gravity;
@@ -96,7 +99,46 @@ void Engine::Impl::second_kick(int t) {
         x[i].x + x[i].y + x[i].z + v[i].x + v[i].y + v[i].z + w[i].x + w[i].y + w[i].z;
     if (!std::isfinite(probe) && bad == kNoIndex) bad = i;
   }
-  scratch[static_cast<std::size_t>(t)].first_bad = bad;
+  ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
+  s.first_bad = bad;
+  if (balance()) {
+    double kinetic = 0;
+    for (std::uint32_t i = begin; i < end; ++i) kinetic += verlet_kinetic(i);
+    s.kinetic = kinetic;
+  }
+}
+
+double Engine::Impl::verlet_kinetic_of_bodies() const {
+  const double c = settings.dt_s * settings.dt_s / 8.0;
+  double e = 0;
+  for (const auto& b : bodies) {
+    e += 0.5 * b.spec.mass_kg * b.state.velocity_m_s * b.state.velocity_m_s;
+    if (b.spec.fixed) continue;
+    const double force =
+        b.state.contact_force_N + b.spec.load_N + b.spec.mass_kg * settings.gravity.z;
+    e -= c * force * force / b.spec.mass_kg;
+  }
+  return e;
+}
+
+// kBalance: the step's dissipation is its work in less the change of the kinetic and elastic
+// energy (energy_before: both before the step; the kernel has just replaced the elastic energies,
+// the kinetic energy comes from the kick). After a set-up pass (no step taken) the energies are
+// only recorded.
+void Engine::Impl::book_balance(double work_before, double energy_before, bool step_taken) {
+  double kinetic = verlet_kinetic_of_bodies();
+  if (step_taken) {
+    for (const auto& s : scratch) kinetic += s.kinetic;
+  } else {
+    for (std::size_t i = 0; i < x.size(); ++i) kinetic += verlet_kinetic(i);
+  }
+  const double energy = kinetic + tallies.elastic_normal_J + tallies.elastic_tangential_J;
+  if (step_taken && memory_primed && primed_mode == TallyMode::kBalance)
+    tallies.dissipated_balance_J +=
+        (tallies.work_gravity_J + tallies.work_load_J - work_before) - (energy - energy_before);
+  tallies.verlet_kinetic_J = kinetic;
+  memory_primed = true;
+  primed_mode = TallyMode::kBalance;
 }
 
 void Engine::Impl::finish_bodies() {

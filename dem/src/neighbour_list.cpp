@@ -5,6 +5,10 @@
 #include <limits>
 #include <variant>
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
 #include "engine_impl.hpp"
 
 namespace silotwin::dem {
@@ -85,32 +89,29 @@ void SpringStore::assign(const std::vector<Vec3>& values) {
   for (const Vec3& s : values) push_back(s);
 }
 
-void History::carry(const History& old, const std::vector<std::uint32_t>& from, bool memories,
-                    bool rolling) {
-  History out;
-  out.spring.set_precision(old.spring.single() ? SpringPrecision::kFloat
-                                               : SpringPrecision::kDouble);
-  out.spring.reserve(from.size());
-  if (memories) out.memory.reserve(from.size());
-  if (rolling) out.rolling_memory.reserve(from.size());
-  for (std::size_t k = 0; k < from.size(); ++k) {
-    const std::uint32_t slot = from[k] & ~kFlipped;
-    const bool none = from[k] == kNoIndex;
-    // Vectors flip with the pair's order; the normal force part (along the normal) does not.
-    const float sign = !none && (from[k] & kFlipped) ? -1.0f : 1.0f;
-    out.spring.push_back(none ? Vec3{} : old.spring.get(slot) * static_cast<double>(sign));
-    if (memories) {
-      ContactMemory m = none ? ContactMemory{} : old.memory[slot];
-      for (float& c : m.ft_damping) c *= sign;
-      out.memory.push_back(m);
-    }
-    if (rolling) {
-      RollingMemory r = none ? RollingMemory{} : old.rolling_memory[slot];
-      for (auto& c : r) c *= sign;
-      out.rolling_memory.push_back(r);
-    }
+void History::reserve_like(const History& old, std::size_t n, bool memories, bool rolling) {
+  spring.set_precision(old.spring.single() ? SpringPrecision::kFloat : SpringPrecision::kDouble);
+  spring.reserve(n);
+  if (memories) memory.reserve(n);
+  if (rolling) rolling_memory.reserve(n);
+}
+
+void History::append(const History& old, std::uint32_t from, bool memories, bool rolling) {
+  const std::uint32_t slot = from & ~kFlipped;
+  const bool none = from == kNoIndex;
+  // Vectors flip with the pair's order; the normal force part (along the normal) does not.
+  const float sign = !none && (from & kFlipped) ? -1.0f : 1.0f;
+  spring.push_back(none ? Vec3{} : old.spring.get(slot) * static_cast<double>(sign));
+  if (memories) {
+    ContactMemory m = none ? ContactMemory{} : old.memory[slot];
+    for (float& c : m.ft_damping) c *= sign;
+    memory.push_back(m);
   }
-  *this = std::move(out);
+  if (rolling) {
+    RollingMemory r = none ? RollingMemory{} : old.rolling_memory[slot];
+    for (auto& c : r) c *= sign;
+    rolling_memory.push_back(r);
+  }
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -126,6 +127,12 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
   counts_valid = false;
   ++rebuilds;
   list_dirty = false;
+#ifdef __GLIBC__
+  // The old list's pages go back to the system now: glibc keeps freed heap memory (its mmap
+  // threshold grows to the size of freed arrays), so without this the process would hold the
+  // old and the new list of every rebuild (RSS growing towards twice the engine's arrays).
+  malloc_trim(0);
+#endif
 }
 
 // Sorts the kept grains by cell (a counting sort) and permutes the grain arrays; returns the
@@ -162,6 +169,10 @@ std::vector<std::uint32_t> Engine::Impl::sort_grains(const std::vector<std::uint
   Permute(inv_inertia, order);
   Permute(id, order);
   Permute(material, order);
+  if (in_stress_region.size() == n_old)
+    Permute(in_stress_region, order);
+  else
+    in_stress_region.clear();
   x_ref = x;
   return order;
 }
@@ -191,12 +202,12 @@ void Engine::Impl::build_pair_list(const std::vector<std::uint32_t>& order) {
         if (neighbour[k] == b) return k | flipped;
     return kNoIndex;
   };
-  std::vector<std::uint32_t> new_start(n + 1, 0), new_neighbour, from;
-  new_neighbour.reserve(neighbour.size() + neighbour.size() / 16 + 16);
-  from.reserve(new_neighbour.capacity());
+  // Two passes over the candidate pairs: count each row, then fill arrays of exactly that size,
+  // each pair's history carried as it is found (the old list and its histories are the only
+  // other copy held meanwhile: the rebuild's peak memory).
   const auto inx = static_cast<std::ptrdiff_t>(grid.nx), iny = static_cast<std::ptrdiff_t>(grid.ny),
              inz = static_cast<std::ptrdiff_t>(grid.nz);
-  for (std::size_t i = 0; i < n; ++i) {
+  auto for_each_partner = [&](std::size_t i, auto&& visit) {
     // The grains are sorted by cell, so row i's cell is that of x[i].
     const std::size_t c = grid.of(x[i]);
     const auto cx = static_cast<std::ptrdiff_t>(c % grid.nx);
@@ -206,10 +217,7 @@ void Engine::Impl::build_pair_list(const std::vector<std::uint32_t>& order) {
     const double ri = radius[i];
     auto consider = [&](std::uint32_t j) {
       const double cut = ri + radius[j] + skin;
-      if (Norm2(xi - x[j]) < cut * cut) {
-        new_neighbour.push_back(j);
-        from.push_back(old_slot(order[i], order[j]));
-      }
+      if (Norm2(xi - x[j]) < cut * cut) visit(j);
     };
     for (auto j = static_cast<std::uint32_t>(i + 1); j < cell_start[c + 1]; ++j) consider(j);
     for (std::ptrdiff_t dz = 0; dz <= 1; ++dz)
@@ -221,14 +229,29 @@ void Engine::Impl::build_pair_list(const std::vector<std::uint32_t>& order) {
           const auto d = static_cast<std::size_t>((oz * iny + oy) * inx + ox);
           for (std::uint32_t j = cell_start[d]; j < cell_start[d + 1]; ++j) consider(j);
         }
-    new_start[i + 1] = static_cast<std::uint32_t>(new_neighbour.size());
+  };
+  std::vector<std::uint32_t> new_start(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t count = 0;
+    for_each_partner(i, [&](std::uint32_t) { ++count; });
+    new_start[i + 1] = new_start[i] + count;
+  }
+  const bool memories = exact() && history.memory.size() == neighbour.size();
+  const bool rolling_memories = memories && rolling();
+  std::vector<std::uint32_t> new_neighbour(new_start[n]);
+  History carried;
+  carried.reserve_like(history, new_neighbour.size(), memories, rolling_memories);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t k = new_start[i];
+    for_each_partner(i, [&](std::uint32_t j) {
+      new_neighbour[k++] = j;
+      carried.append(history, old_slot(order[i], order[j]), memories, rolling_memories);
+    });
   }
   std::vector<std::uint32_t>().swap(cell_start);
-  const bool memories = exact() && history.memory.size() == neighbour.size();
-  history.carry(history, from, memories, memories && rolling());
+  history = std::move(carried);
   row_start.swap(new_start);
   neighbour.swap(new_neighbour);
-  neighbour.shrink_to_fit();
   listed_grains = n;
 }
 
@@ -243,7 +266,10 @@ void Engine::Impl::build_wall_lists(const std::vector<std::uint32_t>& order) {
   for (WallData& wall : walls) {
     for (std::size_t k = 0; k < wall.grain.size(); ++k)
       old_slot[wall.grain[k]] = static_cast<std::uint32_t>(k);
-    std::vector<std::uint32_t> grains, from;
+    std::vector<std::uint32_t> grains;
+    const bool memories = exact() && wall.history.memory.size() == wall.grain.size();
+    History carried;
+    carried.reserve_like(wall.history, 0, memories, memories && rolling());
     if (wall.enabled) {
       const double dz = body_dz(wall.body);
       std::visit(
@@ -251,14 +277,13 @@ void Engine::Impl::build_wall_lists(const std::vector<std::uint32_t>& order) {
             for (std::uint32_t i = 0; i < n; ++i)
               if (Distance(g, x[i], dz).distance < radius[i] + settings.skin_m) {
                 grains.push_back(i);
-                from.push_back(old_slot[order[i]]);
+                carried.append(wall.history, old_slot[order[i]], memories, memories && rolling());
               }
           },
           wall.geometry);
     }
     for (std::uint32_t g : wall.grain) old_slot[g] = kNoIndex;
-    const bool memories = exact() && wall.history.memory.size() == wall.grain.size();
-    wall.history.carry(wall.history, from, memories, memories && rolling());
+    wall.history = std::move(carried);
     wall.grain.swap(grains);
   }
 }

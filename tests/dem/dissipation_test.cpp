@@ -1,11 +1,14 @@
 // The exact dissipation tally (TallyMode::kExact) closes the energy balance of a dense, frictional
-// granular flow: a small silo with a loaded piston, settled behind a plug and then discharged.
+// granular flow: a small silo with a loaded piston, settled behind a plug and then discharged. The
+// energy-balance tally (TallyMode::kBalance, what `silotwin simulate` uses) agrees with it on that
+// silo and on the LIGGGHTS anchor scene.
 #include <cmath>
 #include <cstdio>
 
 #include <gtest/gtest.h>
 
 #include "silotwin/dem/engine.hpp"
+#include "silotwin/dem/packing.hpp"
 #include "test_scenes.hpp"
 
 namespace silotwin::dem {
@@ -24,7 +27,8 @@ struct Silo {
 
 // ~250 grains (radii 0.9-1 kR) on a jittered lattice in a tube of radius 4.2 mm above a base with a
 // 5 mm orifice closed by a plug; a 5 g piston loaded with 0.05 N rides on top.
-Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, int threads = 1) {
+Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, int threads = 1,
+              TallyMode mode = TallyMode::kExact) {
   Settings s;
   s.threads = threads;
   if (rolling_friction > 0) s.rolling = RollingModel::kCdt;
@@ -69,7 +73,7 @@ Silo MakeSilo(double friction, double dt_fraction, double rolling_friction = 0, 
   face.z = piston.z_m;
   face.radius = tube - 0.1e-3;
   e.add_wall(face, mat, silo.piston);
-  e.enable_tallies(true, TallyMode::kExact);
+  e.enable_tallies(true, mode);
   return silo;
 }
 
@@ -188,6 +192,98 @@ TEST(ExactDissipation, FirstOrderTallyMissesByPercents) {
       std::abs(mech() - e0 - t.work_load_J + t.total_dissipated_J()) / t.total_dissipated_J();
   std::printf("first-order tally, settling at %.2f T_R: closure %.2e\n", dt_fraction, error);
   EXPECT_GT(error, 3e-3);
+}
+
+// ---- the energy-balance tally against the exact one ----
+
+// Dissipation over `steps` steps from now (grains 5 mm below the base removed every 100 steps).
+double Dissipation(Engine& e, int steps) {
+  e.reset_tallies();
+  for (int k = 0; k < steps; ++k) {
+    e.step();
+    if ((k + 1) % 100 == 0)
+      e.remove_grains_if([](const GrainView& g) { return g.position.z < kRemoveBelow; });
+  }
+  return e.tallies().total_dissipated_J();
+}
+
+// The balance tally's own books: its dissipation is the work put in less the change of the
+// velocity-Verlet kinetic and the elastic energy, with what removed grains carry out taken off.
+void ExpectBalanceBooks(Engine& e, int steps) {
+  e.reset_tallies();
+  auto energy = [&] {
+    return e.verlet_kinetic_energy_J() + e.tallies().elastic_normal_J +
+           e.tallies().elastic_tangential_J;
+  };
+  const double e0 = energy();
+  double removed = 0;
+  for (int k = 0; k < steps; ++k) {
+    e.step();
+    if ((k + 1) % 100 == 0) {
+      const double before = energy();
+      e.remove_grains_if([](const GrainView& g) { return g.position.z < kRemoveBelow; });
+      removed += before - energy();
+    }
+  }
+  const Tallies& t = e.tallies();
+  const double books = t.work_gravity_J + t.work_load_J - (energy() - e0) - removed;
+  EXPECT_NEAR(t.dissipated_balance_J, books, 1e-9 * std::abs(books));
+  EXPECT_EQ(t.dissipated_normal_J + t.dissipated_sliding_J, 0) << "no split by mechanism";
+}
+
+// The forced silo (piston, 5 g and 0.05 N) settling and starting to discharge: the two tallies on
+// the same motion agree within the exact tally's closure, ~1e-4 (bar: the 0.1 %). The two
+// runs differ by rounding only (each variant of the law is compiled on its own), which a chaotic
+// flow amplifies: over the first 6,000 steps after the opening they still agree to ~5e-4; later
+// the two realisations part. The balance tally's own books then hold through the removals.
+TEST(BalanceDissipation, AgreesWithTheExactTallyOnAForcedSilo) {
+  Silo exact = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kExact);
+  Silo balance = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kBalance);
+  for (Silo* s : {&exact, &balance}) s->engine.step();
+  const double settle_exact = Dissipation(exact.engine, 5000);
+  const double settle_balance = Dissipation(balance.engine, 5000);
+  for (Silo* s : {&exact, &balance}) s->engine.set_wall_enabled(s->plug, false), s->engine.step();
+  const double discharge_exact = Dissipation(exact.engine, 6000);
+  const double discharge_balance = Dissipation(balance.engine, 6000);
+  std::printf(
+      "forced silo: settling %.6e J (exact) vs %.6e J (balance), discharge %.6e vs %.6e J\n",
+      settle_exact, settle_balance, discharge_exact, discharge_balance);
+  EXPECT_GT(settle_exact, 0);
+  EXPECT_NEAR(settle_balance, settle_exact, 1e-3 * settle_exact);
+  EXPECT_NEAR(discharge_balance, discharge_exact, 1e-3 * discharge_exact);
+  ExpectBalanceBooks(balance.engine, 10000);
+  EXPECT_LT(balance.engine.size(), 280u) << "the silo should discharge (grains removed)";
+}
+
+// The LIGGGHTS anchor scene (its settled packing of 15,000 grains, data_samples/scenes, in the
+// 20 mm silo with the 6 mm orifice open, dt = 2e-6 s): the first 2,000 steps of the discharge.
+TEST(BalanceDissipation, AgreesWithTheExactTallyOnTheAnchorScene) {
+  const auto spheres = ReadPacking(std::string(SILOTWIN_SOURCE_DIR) +
+                                   "/data_samples/scenes/liggghts_packing_mu0.5.xyzr");
+  auto make = [&](TallyMode mode) {
+    Settings s;
+    s.dt_s = 2e-6;
+    s.skin_m = 0.3e-3;
+    auto e = std::make_unique<Engine>(s);
+    const int mat = e->add_material(Glass(0.95, 0.5));
+    CylinderWall tube;
+    tube.radius = 0.010;
+    e->add_wall(tube, mat);
+    PlateWithHoleWall base;
+    base.hole_radius = 0.003;
+    e->add_wall(base, mat);
+    for (const auto& p : spheres) e->add_grain(Sphere(p.position, {}, p.radius_m, kRho));
+    e->enable_tallies(true, mode);
+    e->step();
+    return e;
+  };
+  auto exact = make(TallyMode::kExact), balance = make(TallyMode::kBalance);
+  ASSERT_EQ(balance->size(), 15000u);
+  const double d_exact = Dissipation(*exact, 2000), d_balance = Dissipation(*balance, 2000);
+  std::printf("anchor scene, 2,000 steps: %.6e J (exact) vs %.6e J (balance)\n", d_exact,
+              d_balance);
+  EXPECT_GT(d_exact, 0);
+  EXPECT_NEAR(d_balance, d_exact, 1e-3 * d_exact);
 }
 
 }  // namespace

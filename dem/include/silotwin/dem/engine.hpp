@@ -49,8 +49,16 @@ enum class RollingModel { kNone, kCdt };
 //    (plus -d(gravitational potential) = work_gravity) closes to rounding plus the trapezoid rule's
 //    O(dt^2) error on the Hertz potential. Keeps the damping forces of every listed contact's last
 //    step (16 bytes per listed pair, single precision; 28 with rolling resistance); the rest of
-//    the previous force follows from the positions, velocities and springs.
-enum class TallyMode { kPower, kExact };
+//    the previous force follows from the positions, velocities and springs. Each contact's
+//    dissipation by mechanism; the validation of kBalance (it costs ~1.4x the CPU time of a step).
+//  kBalance: the dissipation from that balance itself, each step: the work of gravity and of the
+//    loads less the change of the velocity-Verlet kinetic energy and of the elastic energy
+//    (dissipated_balance_J, no split by mechanism). Equals kExact's total to the trapezoid
+//    error (tested within 0.1 %), at the cost of the elastic energies and the stress sum only.
+//    Grains removed carry their kinetic energy and their contacts' elastic energy out of the
+//    balance; a change that invalidates the forces (insertion, a wall switched, a velocity set, a
+//    restore without forces) starts it afresh, uncounted.
+enum class TallyMode { kPower, kExact, kBalance };
 
 // How the tangential springs are stored between steps (the law itself always computes in double).
 //  kFloat: single precision (12 bytes per listed pair): the spring is rounded to float each step
@@ -145,6 +153,7 @@ struct Tallies {
   double dissipated_sliding_J = 0;     // Coulomb sliding
   double dissipated_rolling_J = 0;     // CDT rolling resistance
   double dissipated_spring_J = 0;      // kExact only: the spring's non-potential work
+  double dissipated_balance_J = 0;     // kBalance only: all of it, from the energy balance
   // the same at grain-wall contacts
   double wall_dissipated_normal_J = 0;
   double wall_dissipated_tangential_J = 0;
@@ -159,6 +168,7 @@ struct Tallies {
   // state of the last step
   double elastic_normal_J = 0;      // sum 2/5 kn delta^2 (grain-grain and grain-wall)
   double elastic_tangential_J = 0;  // sum 1/2 kt |s|^2
+  double verlet_kinetic_J = 0;      // kBalance only: Engine::verlet_kinetic_energy_J() now
   // sum over grains whose centre is in the stress region, over their contacts c, of l_c (x) f_c,
   // with l_c from the contact point to the centre and f_c the force on the grain (row-major 3x3, N
   // m). Compressive stress sigma = -S / V; mean pressure P = trace(S) / (3 V).
@@ -181,6 +191,7 @@ void VisitTallies(Visit&& visit, SelfT&... t) {
   visit("dissipated_sliding_J", K::kDissipated, t.dissipated_sliding_J...);
   visit("dissipated_rolling_J", K::kDissipated, t.dissipated_rolling_J...);
   visit("dissipated_spring_J", K::kDissipated, t.dissipated_spring_J...);
+  visit("dissipated_balance_J", K::kDissipated, t.dissipated_balance_J...);
   visit("wall_dissipated_normal_J", K::kDissipated, t.wall_dissipated_normal_J...);
   visit("wall_dissipated_tangential_J", K::kDissipated, t.wall_dissipated_tangential_J...);
   visit("wall_dissipated_sliding_J", K::kDissipated, t.wall_dissipated_sliding_J...);
@@ -191,6 +202,7 @@ void VisitTallies(Visit&& visit, SelfT&... t) {
   visit("work_moving_walls_J", K::kWork, t.work_moving_walls_J...);
   visit("elastic_normal_J", K::kState, t.elastic_normal_J...);
   visit("elastic_tangential_J", K::kState, t.elastic_tangential_J...);
+  visit("verlet_kinetic_J", K::kState, t.verlet_kinetic_J...);
   visit("stress_sum", K::kState, t.stress_sum...);
 }
 
@@ -249,9 +261,11 @@ struct EngineState {
   std::vector<Vec3> shear;                             // tangential spring per listed pair
   std::vector<std::vector<std::uint32_t>> wall_grain;  // per wall: listed grains
   std::vector<std::vector<Vec3>> wall_shear;
-  // Exact tally only: per listed pair and per wall entry, parallel to the lists; with
-  // tally_memory they hold the last step's force parts (else the next step only records them).
+  // With tally_memory the tally's record of the last step is valid for tally_memory_mode: kExact,
+  // the memories below (per listed pair and per wall entry, parallel to the lists); kBalance, the
+  // kinetic and elastic energies in `tallies`. Without, the next step only records them.
   bool tally_memory = false;
+  TallyMode tally_memory_mode = TallyMode::kExact;
   std::vector<ContactMemory> memory;
   std::vector<RollingMemory> rolling_memory;  // with CDT rolling resistance
   std::vector<std::vector<ContactMemory>> wall_memory;
