@@ -74,8 +74,11 @@ class SimulateTest : public ::testing::Test {
     o.packing_cache = dir_ / "packings";
     o.interrupt_after_s = interrupt_after_s;
     o.resume = resume;
+    o.exact_dissipation = exact_dissipation_;
     return Simulate(scene, o);
   }
+  // W_D from the engine's exact per-contact tally (the validation mode) instead of the balance.
+  bool exact_dissipation_ = false;
   silotwin::Run Series(const std::string& out) { return ReadRuns(dir_ / out).at(0); }
 
   std::filesystem::path dir_;

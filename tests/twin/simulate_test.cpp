@@ -22,10 +22,11 @@ namespace silotwin::twin {
 namespace {
 
 // Over a discharge the work of gravity and of the piston's load equals the dissipation (the
-// engine's exact tally) + the change of kinetic (velocity Verlet's) and elastic energy + the
-// kinetic energy carried out by the removed grains, unforced and with a loaded piston, at the
-// scenes' default step (0.6 of the stable limit). What remains is the trapezoid rule's O(dt^2)
-// error on the Hertz potential (the engine's kExact tally). Measured here (Release): 0.027 %
+// engine's exact tally, the validation mode: with the default, the dissipation is taken from this
+// balance) + the change of kinetic (velocity Verlet's) and elastic energy + the kinetic energy
+// carried out by the removed grains, unforced and with a loaded piston, at the scenes' default
+// step (0.6 of the stable limit). What remains is the trapezoid rule's O(dt^2) error on the
+// Hertz potential (the engine's kExact tally). Measured here (Release): 0.027 %
 // unforced, 0.0088 % forced; on the same unforced scene with seeds 2 and 3: 0.0066 % and 0.074 %,
 // with friction 0: 0.025 %, at 0.3 / 1.0 of the limit: 0.025 % / 0.12 %. The issue asks for 1 %;
 // this asserts 0.3 %, four times the worst seen at this step, so that a leak of a tenth of the
@@ -33,6 +34,7 @@ namespace {
 constexpr double kClosureTolerance = 0.003;
 
 TEST_F(SimulateTest, EnergyBalanceClosesToAPercent) {
+  exact_dissipation_ = true;
   // The closure error of a small discharge (16 mm tube, 8 mm of grains, 6 mm orifice).
   auto closure = [&](const SceneOptions& o, const std::string& name) {
     const SimulateSummary s = Run(MakeScene(o, name), name + ".h5");
@@ -63,9 +65,10 @@ TEST_F(SimulateTest, EnergyBalanceClosesToAPercent) {
 
 // An interrupted run resumed from its state file ends exactly as the uninterrupted run: every
 // column and every number, the tallies' too (the resume file holds every tally by name and the
-// exact tally's kept force parts, so the step after the resume books its dissipation as the
-// uninterrupted run does). Forced, on two threads (the resumed run has the same thread chunks),
-// so that the piston and the per-thread sums are in it.
+// tally's record of the last step: the energies of the balance, or the exact tally's kept force
+// parts, so the step after the resume books its dissipation as the uninterrupted run does), with
+// W_D from the balance and from the exact tally. Forced, on two threads (the resumed run has the
+// same thread chunks), so that the piston and the per-thread sums are in it.
 TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
   SceneOptions o;
   o.fill_mm = 6;
@@ -75,37 +78,43 @@ TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
   o.softening = 30;
   o.threads = 2;
   const Scene scene = MakeScene(o, "resume");
-  ASSERT_TRUE(Run(scene, "whole.h5").finished);
-  // Interrupt during the discharge (the fill takes about 0.07 s), then resume.
-  const SimulateSummary cut =
-      Run(scene, "cut.h5", Series("whole.h5").numbers.at("fill_time_s") + 0.03);
-  ASSERT_FALSE(cut.finished);
-  ASSERT_TRUE(std::filesystem::exists(ResumeFileFor(dir_ / "cut.h5")));
-  const silotwin::Run partial = Series("cut.h5");
-  EXPECT_EQ(partial.info.at("status"), "interrupted");
-  EXPECT_GT(partial.rows(), 1u);
-  const SimulateSummary resumed = Run(scene, "cut.h5", std::nullopt, true);
-  ASSERT_TRUE(resumed.finished);
-  EXPECT_FALSE(std::filesystem::exists(ResumeFileFor(dir_ / "cut.h5")));
-  const silotwin::Run a = Series("whole.h5"), b = Series("cut.h5");
-  ASSERT_EQ(a.rows(), b.rows());
-  for (const auto& col : a.columns) {
-    const auto& other = b.at(col.name).values;
-    for (std::size_t i = 0; i < col.values.size(); ++i) {
-      if (std::isnan(col.values[i])) {
-        EXPECT_TRUE(std::isnan(other[i])) << col.name << " row " << i;
-        continue;
+  for (bool exact : {false, true}) {
+    SCOPED_TRACE(exact ? "exact tally" : "energy balance");
+    exact_dissipation_ = exact;
+    const std::string whole = exact ? "whole_exact.h5" : "whole.h5";
+    const std::string cut_file = exact ? "cut_exact.h5" : "cut.h5";
+    ASSERT_TRUE(Run(scene, whole).finished);
+    // Interrupt during the discharge (the fill takes about 0.07 s), then resume.
+    const SimulateSummary cut =
+        Run(scene, cut_file, Series(whole).numbers.at("fill_time_s") + 0.03);
+    ASSERT_FALSE(cut.finished);
+    ASSERT_TRUE(std::filesystem::exists(ResumeFileFor(dir_ / cut_file)));
+    const silotwin::Run partial = Series(cut_file);
+    EXPECT_EQ(partial.info.at("status"), "interrupted");
+    EXPECT_GT(partial.rows(), 1u);
+    const SimulateSummary resumed = Run(scene, cut_file, std::nullopt, true);
+    ASSERT_TRUE(resumed.finished);
+    EXPECT_FALSE(std::filesystem::exists(ResumeFileFor(dir_ / cut_file)));
+    const silotwin::Run a = Series(whole), b = Series(cut_file);
+    ASSERT_EQ(a.rows(), b.rows());
+    for (const auto& col : a.columns) {
+      const auto& other = b.at(col.name).values;
+      for (std::size_t i = 0; i < col.values.size(); ++i) {
+        if (std::isnan(col.values[i])) {
+          EXPECT_TRUE(std::isnan(other[i])) << col.name << " row " << i;
+          continue;
+        }
+        ASSERT_EQ(col.values[i], other[i]) << col.name << " row " << i;
       }
-      ASSERT_EQ(col.values[i], other[i]) << col.name << " row " << i;
     }
+    EXPECT_GT(a.at("W_D_W").values.back(), 0) << "the tallies should run";
+    // The discharge's numbers (the fill's differ by design: the cut run reused the first run's
+    // settled packing, so it reports no settling of its own).
+    for (const char* key :
+         {"energy_in_J", "energy_dissipated_J", "energy_delta_kinetic_J", "energy_delta_elastic_J",
+          "energy_removed_kinetic_J", "energy_closure_error", "grains_out", "t_end_s"})
+      EXPECT_EQ(a.numbers.at(key), b.numbers.at(key)) << key;
   }
-  EXPECT_GT(a.at("W_D_W").values.back(), 0) << "the tallies should run";
-  // The discharge's numbers (the fill's differ by design: the cut run reused the first run's
-  // settled packing, so it reports no settling of its own).
-  for (const char* key :
-       {"energy_in_J", "energy_dissipated_J", "energy_delta_kinetic_J", "energy_delta_elastic_J",
-        "energy_removed_kinetic_J", "energy_closure_error", "grains_out", "t_end_s"})
-    EXPECT_EQ(a.numbers.at(key), b.numbers.at(key)) << key;
   // Resuming what is not there, or with another scene, is refused.
   EXPECT_THROW(Run(scene, "none.h5", std::nullopt, true), InputError);
 }

@@ -546,7 +546,9 @@ bool Simulation::settle_piston() {
 void Simulation::open_orifice() {
   t_.engine.set_wall_enabled(t_.plug, false);
   t_.engine.set_wall_enabled(t_.base, true);
-  if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+  if (o_.energy_balance)
+    t_.engine.enable_tallies(
+        true, o_.exact_dissipation ? dem::TallyMode::kExact : dem::TallyMode::kBalance);
   b_.column_h_m = s_.piston.present
                       ? t_.engine.body(t_.piston).z_m
                       : FreeSurface_m(t_.engine, tube_radius_, 2 * s_.parcel_diameter_m());
@@ -867,7 +869,9 @@ void Simulation::load_resume() {
   // The piston's drag load and the stress region are set-up, not state: set them again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
     if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
-    if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+    if (o_.energy_balance)
+      t_.engine.enable_tallies(
+          true, o_.exact_dissipation ? dem::TallyMode::kExact : dem::TallyMode::kBalance);
     dem::StressRegion region;
     region.radius = tube_radius_;
     region.z_min = 0;

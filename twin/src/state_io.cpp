@@ -123,6 +123,7 @@ void WriteEngineState(const h5::Group& g, const dem::EngineState& s) {
   WriteInts(g, "neighbour", s.neighbour);
   WriteHistory(g, s.shear, s.memory, s.rolling_memory);
   g.set_attr("tally_memory_primed", s.tally_memory ? 1.0 : 0.0);
+  g.set_attr("tally_memory_mode", static_cast<double>(s.tally_memory_mode));
   const h5::Group walls = g.create_group("walls");
   for (std::size_t w = 0; w < s.wall_grain.size(); ++w) {
     const h5::Group wg = walls.create_group(std::to_string(w));
@@ -178,6 +179,10 @@ dem::EngineState ReadEngineState(const h5::Group& g) {
   s.neighbour = ReadInts<std::uint32_t>(g, "neighbour");
   ReadHistory(g, s.shear, s.memory, s.rolling_memory);
   s.tally_memory = attr(g, "tally_memory_primed") != 0;
+  const double mode = attr(g, "tally_memory_mode");
+  if (mode != 0 && mode != 1 && mode != 2)
+    throw InputError(fmt::format("{}: tally_memory_mode = {}: not a tally mode", g.path(), mode));
+  s.tally_memory_mode = static_cast<dem::TallyMode>(static_cast<int>(mode));
   const h5::Group walls = g.open_group("walls");
   const std::size_t wall_count = walls.children().size();
   s.wall_shear.resize(wall_count);

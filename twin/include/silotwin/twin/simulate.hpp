@@ -46,9 +46,14 @@ struct SimulateOptions {
   bool progress = true;
   // Tally the energies (and the contact stress) from the opening on: the energy balance, W_D, the
   // mean pressure. Off, the run has none of them (no P_mean_Pa, W_D_W, W_in_W, E_el_J, W_D_star
-  // columns) and the engine runs its batched pair law instead of the exact tally's scalar one:
-  // for a replay that reads only Q, h and the bottom pressure (a calibration).
+  // columns) and skips the contact stress and elastic energies: for a replay that reads only Q,
+  // h and the bottom pressure (a calibration).
   bool energy_balance = true;
+  // Validation of W_D: take the dissipation from the engine's exact per-contact tally
+  // (dem::TallyMode::kExact, ~1.4x the CPU time) instead of the energy balance itself
+  // (kBalance, the default). Then the reported closure error checks the tallies; with kBalance
+  // it is zero up to the elastic energy of contacts removed with their grains.
+  bool exact_dissipation = false;
 };
 
 struct SimulateSummary {
