@@ -9,7 +9,6 @@ project(silotwin VERSION 0.1.0 LANGUAGES C CXX)  # C: FindHDF5 probes with a C c
 set(SILOTWIN_ARCH "native" CACHE STRING "-march value for Release builds (empty: compiler default)")
 option(SILOTWIN_WERROR "Treat warnings as errors (CI turns it on)" OFF)
 option(SILOTWIN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
-option(SILOTWIN_OPENMP "Use OpenMP threads in the DEM engine" ON)
 option(SILOTWIN_TESTS "Build the GoogleTest suite" ON)
 option(SILOTWIN_BENCH "Build the benchmarks in bench/" ON)
 option(SILOTWIN_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only; see scripts/fuzz)" OFF)

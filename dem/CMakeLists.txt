@@ -7,12 +7,12 @@ add_library(silotwin_dem
   src/integrator.cpp
   src/neighbour_list.cpp
   src/material.cpp
-  src/packing.cpp)
+  src/packing.cpp
+  src/thread_team.cpp)
 target_include_directories(silotwin_dem PUBLIC include)
 target_link_libraries(silotwin_dem PUBLIC silotwin_core silotwin_flags PRIVATE fmt::fmt)
-if(SILOTWIN_OPENMP AND TARGET OpenMP::OpenMP_CXX)
-  target_link_libraries(silotwin_dem PUBLIC OpenMP::OpenMP_CXX)
-endif()
+# Threads: the engine's own team (src/thread_team.hpp says why not OpenMP).
+target_link_libraries(silotwin_dem PRIVATE Threads::Threads)
 # The contact law runs as a loop GCC vectorises (forces.cpp). sqrt vectorises only without errno,
 # and the law's selects (Coulomb clamp, ended contacts) are if-converted only when the compiler
 # may evaluate both sides, i.e. without trapping math: the engine reads neither errno nor the

@@ -70,7 +70,7 @@ void PrintScene(const twin::Scene& s) {
                                             s.experiment.piston.mass_g, s.piston.overweight_g)
                               : std::string("none (unforced)"));
   fmt::print("  run              until {}, at most {:g} s, {} threads\n",
-             twin::ToString(s.run.until), s.run.duration_s, s.run.threads);
+             twin::ToString(s.run.until), s.run.duration_s, s.run.thread_count());
 }
 
 }  // namespace

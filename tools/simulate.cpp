@@ -76,7 +76,7 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
     }
     fmt::print("{}: {}\n", scene.name, s.stop_reason);
     fmt::print("  parcels          {} at the opening (dt = {:.3g} s, {} steps, {} threads)\n",
-               s.parcels, s.dt_s, s.steps, scene.run.threads);
+               s.parcels, s.dt_s, s.steps, scene.run.thread_count());
     fmt::print("  fill             {:.3f} s simulated{}\n", s.fill_time_s,
                s.packing_reused ? fmt::format(" (packing reused: {})", s.packing_file.string())
                                 : fmt::format(" (packing saved: {})", s.packing_file.string()));

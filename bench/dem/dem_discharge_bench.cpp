@@ -5,13 +5,13 @@
 // one line: grains, steps, loop seconds, particle-steps/s (initial grains x steps / loop time, as
 // the LIGGGHTS figure) and memory per grain:
 //   bytes_per_grain       the engine's own arrays at the end (capacities; Engine::allocated_bytes)
-//                         per grain present then; the others per grain at the start:
-//   rss_bytes_per_grain   the process's resident-set growth since before the engine was built
-//   trimmed_rss_bytes_per_grain  the same after malloc_trim(0) returned the heap's free pages: what
-//                         the process holds beyond the engine's arrays is then the allocator's and
-//                         the run-time's own (thread stacks, the OpenMP pool), not the engine's
-//   peak_rss_bytes_per_grain  VmHWM growth: the high-water mark, during a list rebuild (old and new
-//                         list and the permuted grain arrays exist together for a moment)
+//                         per grain present then; the others per grain at the start, of the data
+//                         the process holds (RssAnon: the code paged in as the run reaches it,
+//                         ~1.1 MB here whatever the grain count, is left out):
+//   rss_bytes_per_grain   the growth of the resident data since before the engine was built
+//   trimmed_rss_bytes_per_grain  the same after malloc_trim(0) returned the heap's free pages
+//   peak_rss_bytes_per_grain  its high-water mark (VmHWM growth less the file-backed growth):
+//                         during a list rebuild, when the old and the new list exist together
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -27,7 +27,8 @@
 #include "silotwin/dem/packing.hpp"
 
 namespace {
-// A field of /proc/self/status in KiB (VmRSS: resident now, VmHWM: its peak).
+// A field of /proc/self/status in KiB (RssAnon: resident data now, RssFile: resident file-backed
+// pages (code), VmHWM: the peak of their sum).
 long StatusKiB(const std::string& field) {
   std::ifstream status("/proc/self/status");
   std::string key;
@@ -40,7 +41,10 @@ long StatusKiB(const std::string& field) {
   }
   return 0;
 }
-long RssKiB() { return StatusKiB("VmRSS:"); }
+long RssKiB() { return StatusKiB("RssAnon:"); }
+// Resets VmHWM to the resident set now (Linux >= 4.0), so that the peak is the run's, not the
+// packing reader's.
+void ResetPeak() { std::ofstream("/proc/self/clear_refs") << "5"; }
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -51,22 +55,23 @@ int main(int argc, char** argv) {
   double orifice_mm = 6.0, mu = 0.5;
   std::string tallies = "none", springs = "float";
   app.add_option("--packing", packing, "x y z r file (metres)")->required();
-  app.add_option("--threads", threads, "OpenMP threads");
+  app.add_option("--threads", threads, "engine threads");
   app.add_option("--steps", steps, "steps to time");
   app.add_option("--orifice-mm", orifice_mm, "orifice diameter");
   app.add_option("--mu", mu, "friction");
   app.add_option("--tallies", tallies,
-                 "energy/stress tallies: none, power (first order) or exact (what `silotwin "
-                 "simulate` uses for its energy balance)")
-      ->check(CLI::IsMember({"none", "power", "exact"}));
+                 "energy/stress tallies: none, power (first order), exact (per contact) or balance "
+                 "(what `silotwin simulate` uses for W_D)")
+      ->check(CLI::IsMember({"none", "power", "exact", "balance"}));
   app.add_option("--springs", springs, "tangential springs stored in float or double precision")
       ->check(CLI::IsMember({"float", "double"}));
   CLI11_PARSE(app, argc, argv);
 
   const auto spheres = ReadPacking(packing);
   malloc_trim(0);
+  ResetPeak();
   const long rss_before = RssKiB();
-  const long peak_before = StatusKiB("VmHWM:");
+  const long file_before = StatusKiB("RssFile:");
   Settings s;
   s.dt_s = 2e-6;
   s.skin_m = 0.3e-3;
@@ -97,7 +102,9 @@ int main(int argc, char** argv) {
     e.add_grain(g);
   }
   if (tallies != "none")
-    e.enable_tallies(true, tallies == "exact" ? TallyMode::kExact : TallyMode::kPower);
+    e.enable_tallies(true, tallies == "exact"     ? TallyMode::kExact
+                           : tallies == "balance" ? TallyMode::kBalance
+                                                  : TallyMode::kPower);
   const std::size_t n0 = e.size();
   auto below_box = [](const GrainView& g) { return g.position.z < -0.005; };
   const auto start = std::chrono::steady_clock::now();
@@ -109,6 +116,7 @@ int main(int argc, char** argv) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const long rss_after = RssKiB();
   const long peak_after = StatusKiB("VmHWM:");
+  const long file_growth = StatusKiB("RssFile:") - file_before;
   malloc_trim(0);
   const long rss_trimmed = RssKiB();
   const auto per_grain = [&](long kib) {
@@ -117,11 +125,12 @@ int main(int argc, char** argv) {
   fmt::print(
       "silotwin threads={} grains={} steps={} loop_s={:.4f} particle_steps_per_s={:.4e} "
       "bytes_per_grain={:.1f} rss_bytes_per_grain={:.1f} trimmed_rss_bytes_per_grain={:.1f} "
-      "peak_rss_bytes_per_grain={:.1f} grains_left={} rebuilds={} listed_pairs={} contacts={}\n",
+      "peak_rss_bytes_per_grain={:.1f} grains_left={} rebuilds={} listed_pairs={} contacts={} "
+      "dissipated_J={:.9g}\n",
       threads, n0, steps, seconds, static_cast<double>(n0) * steps / seconds,
       static_cast<double>(e.allocated_bytes()) / static_cast<double>(e.size()),
       per_grain(rss_after - rss_before), per_grain(rss_trimmed - rss_before),
-      per_grain(std::max(peak_after, rss_before) - std::max(peak_before, rss_before)), e.size(),
-      e.list_rebuilds(), e.listed_pairs(), e.contact_count());
+      per_grain(peak_after - (rss_before + file_before) - file_growth), e.size(), e.list_rebuilds(),
+      e.listed_pairs(), e.contact_count(), e.tallies().total_dissipated_J());
   return 0;
 }

@@ -176,7 +176,7 @@ void Engine::set_dt(double dt_s) {
   impl_->step_checked = false;
 }
 void Engine::set_threads(int threads) {
-  impl_->settings.threads = std::max(1, threads);
+  impl_->settings.threads = std::max(0, threads);
   impl_->list_dirty = true;  // re-partition the chunks
 }
 void Engine::set_gravity(const Vec3& g) { impl_->settings.gravity = g; }

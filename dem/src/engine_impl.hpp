@@ -12,27 +12,17 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "silotwin/dem/engine.hpp"
-
-#ifdef _OPENMP
-#include <omp.h>
-#endif
+#include "thread_team.hpp"
 
 namespace silotwin::dem {
 
 constexpr std::uint32_t kNoIndex = 0xffffffffu;
-
-inline int ThreadId() {
-#ifdef _OPENMP
-  return omp_get_thread_num();
-#else
-  return 0;
-#endif
-}
 
 template <class T>
 std::size_t Bytes(const std::vector<T>& v) {
@@ -191,6 +181,7 @@ struct Engine::Impl {
   // threads
   std::vector<std::uint32_t> chunk{0, 0};
   std::vector<ThreadScratch> scratch;
+  std::unique_ptr<ThreadTeam> team_;
 
   double time = 0;
   std::uint64_t steps = 0, rebuilds = 0;
@@ -220,7 +211,14 @@ struct Engine::Impl {
   ForceFn force_fn = nullptr;
   ForceFn force_fn_setup = nullptr;
 
-  int threads() const { return std::max(1, settings.threads); }
+  int threads() const {
+    if (settings.threads > 0) return settings.threads;
+    return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  }
+  ThreadTeam& team() {  // started on first use, and again when the thread count changes
+    if (!team_ || team_->size() != threads()) team_ = std::make_unique<ThreadTeam>(threads());
+    return *team_;
+  }
   bool mixed() const { return materials.size() > 1; }
   bool exact() const { return tallies_on && tally_mode == TallyMode::kExact; }
   bool balance() const { return tallies_on && tally_mode == TallyMode::kBalance; }

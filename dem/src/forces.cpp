@@ -430,7 +430,6 @@ void Engine::Impl::wall_forces(WallData& wall, const Geometry& g, double dt_hist
 
 template <class V>
 void Engine::Impl::compute_forces(double dt_history, bool kick) {
-  const int nt = threads();
   for (auto& s : scratch) {
     s.tally = {};
     s.wall_force.assign(walls.size(), Vec3{});
@@ -442,9 +441,8 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       Collect(s.batch.front(), true, discard);  // clears the accumulators
     }
   }
-#pragma omp parallel num_threads(nt)
-  {
-    const int t = ThreadId();
+  ThreadTeam& members = team();
+  members.run([&](int t) {
     ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
     pair_forces<V>(t, dt_history);
     for (std::size_t wi = 0; wi < walls.size(); ++wi) {
@@ -453,7 +451,7 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       std::visit([&](const auto& g) { wall_forces<V>(wall, g, dt_history, s, wi, t); },
                  wall.geometry);
     }
-#pragma omp barrier
+    members.barrier();
     const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
     const std::uint32_t end = chunk[static_cast<std::size_t>(t) + 1];
     for (int u = 0; u < t; ++u) {
@@ -468,7 +466,7 @@ void Engine::Impl::compute_forces(double dt_history, bool kick) {
       }
     }
     if (kick) second_kick(t);
-  }
+  });
   // Combine per-thread results in thread order (reproducible for a given thread count).
   for (auto& wall : walls) wall.force = {};
   for (auto& body : bodies) body.state.contact_force_N = 0;

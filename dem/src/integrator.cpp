@@ -42,12 +42,9 @@ double StableStep(const Material& m, double radius_m, double density_kg_m3, doub
 void Engine::Impl::integrate_first() {
   const double dt = settings.dt_s, half = 0.5 * dt;
   const Vec3 g = settings.gravity;
-  const int nt = threads();
   const bool tally = tallies_on;
   if (tally) in_stress_region.resize(x.size());
-#pragma omp parallel num_threads(nt)
-  {
-    const int t = ThreadId();
+  team().run([&](int t) {
     ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
     double max_d2 = 0, work = 0;
     const std::uint32_t begin = chunk[static_cast<std::size_t>(t)];
@@ -62,7 +59,7 @@ void Engine::Impl::integrate_first() {
     if (tally) mark_stress_region(begin, end);
     s.max_disp2 = max_d2;
     s.work = work * dt;
-  }
+  });
   double max_d2 = 0;
   for (const auto& s : scratch) {
     max_d2 = std::max(max_d2, s.max_disp2);

@@ -5,8 +5,11 @@
 // two-seed version is forced_long_test.cpp.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <string>
 
 #include "forced_fixture.hpp"
 #include "silotwin/core/error.hpp"
@@ -36,6 +39,46 @@ TEST_F(SimulateTest, ForcedDischargeOfAShortColumnRaisesTheBottomPressure) {
   EXPECT_GT(early.grains, 200);
   EXPECT_GT(late.grains, 150);
   EXPECT_GT(late.P_bottom_Pa, 1.1 * early.P_bottom_Pa);
+}
+
+// The quick forced scene on 2 and on 1 engine threads ([run] threads), the fill included (each
+// count settles its own packing: the packing key holds the count). On 2 threads a second run from
+// scratch repeats the first bit for bit, every column and number. Across counts the per-thread
+// sums add in another order, the rounding differs and the chaotic trajectories part within
+// milliseconds, so there the physics must agree within the spread of independent repeats: the
+// same parcels (the fill inserts the same grains), the mean Q within 4 sigma of counting noise
+// (n ~ 0.6 x grains out crossings in its window, relative sd of a ratio sqrt(2/n): 5 %; a granular
+// flow is sub-Poisson, so this is conservative), and the grains that leave before the piston lands
+// within 4 sigma of the dead zone's count noise (sd ~ sqrt(2 x grains left)). Measured (Release,
+// 2026-12-20): 1524 parcels; 1 thread 1223 out, Q 3210 /s; 2 threads 1214 out, Q 3112 /s.
+TEST_F(SimulateTest, ThreadedForcedDischargeRepeatsBitExactlyAndAgreesAcrossThreadCounts) {
+  ForcedOptions o;
+  o.fill_mm = 12;
+  o.overweight_g = 10.5;
+  auto run = [&](int threads, const std::string& out) {
+    o.threads = threads;
+    const Scene scene = MakeForcedScene(dir_, o, "threads" + std::to_string(threads));
+    std::filesystem::remove_all(dir_ / "packings");  // fill and settle again
+    const SimulateSummary s = Run(scene, out);
+    EXPECT_TRUE(s.finished) << out;
+    EXPECT_FALSE(s.packing_reused) << out;
+    EXPECT_EQ(Series(out).numbers.at("threads"), threads) << out;
+    return s;
+  };
+  const SimulateSummary two = run(2, "two.h5");
+  run(2, "two_again.h5");
+  const silotwin::Run a = Series("two.h5"), b = Series("two_again.h5");
+  ExpectSameSeries(a, b, "2 threads, run again");
+  for (const auto& [key, value] : a.numbers) EXPECT_EQ(value, b.numbers.at(key)) << key;
+  const SimulateSummary one = run(1, "one.h5");
+  std::printf("1 thread: %zu parcels, %.0f out, Q %.0f per s; 2 threads: %zu, %.0f, %.0f\n",
+              one.parcels, one.grains_out, one.mean_Q_per_s, two.parcels, two.grains_out,
+              two.mean_Q_per_s);
+  ASSERT_EQ(one.parcels, two.parcels);
+  const double n = 0.6 * std::min(one.grains_out, two.grains_out);
+  EXPECT_NEAR(two.mean_Q_per_s / one.mean_Q_per_s, 1.0, 4 * std::sqrt(2 / n));
+  const double left = static_cast<double>(one.parcels) - one.grains_out;
+  EXPECT_NEAR(two.grains_out - one.grains_out, 0.0, 4 * std::sqrt(2 * std::max(left, 1.0)));
 }
 
 }  // namespace

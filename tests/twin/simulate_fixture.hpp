@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <optional>
+#include <string>
 
 #include <fmt/format.h>
 
@@ -15,6 +16,21 @@
 #include "silotwin/twin/simulate.hpp"
 
 namespace silotwin::twin {
+
+// Every column of two runs equal bit for bit (NaN where the other is NaN).
+inline void ExpectSameSeries(const silotwin::Run& a, const silotwin::Run& b,
+                             const std::string& what) {
+  ASSERT_EQ(a.rows(), b.rows()) << what;
+  for (const auto& col : a.columns) {
+    const auto& other = b.at(col.name).values;
+    for (std::size_t i = 0; i < col.values.size(); ++i) {
+      if (std::isnan(col.values[i]))
+        EXPECT_TRUE(std::isnan(other[i])) << what << ": " << col.name << " row " << i;
+      else
+        ASSERT_EQ(col.values[i], other[i]) << what << ": " << col.name << " row " << i;
+    }
+  }
+}
 
 struct SceneOptions {
   double orifice_mm = 6.0;

@@ -96,17 +96,7 @@ TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
     ASSERT_TRUE(resumed.finished);
     EXPECT_FALSE(std::filesystem::exists(ResumeFileFor(dir_ / cut_file)));
     const silotwin::Run a = Series(whole), b = Series(cut_file);
-    ASSERT_EQ(a.rows(), b.rows());
-    for (const auto& col : a.columns) {
-      const auto& other = b.at(col.name).values;
-      for (std::size_t i = 0; i < col.values.size(); ++i) {
-        if (std::isnan(col.values[i])) {
-          EXPECT_TRUE(std::isnan(other[i])) << col.name << " row " << i;
-          continue;
-        }
-        ASSERT_EQ(col.values[i], other[i]) << col.name << " row " << i;
-      }
-    }
+    ExpectSameSeries(a, b, "resumed");
     EXPECT_GT(a.at("W_D_W").values.back(), 0) << "the tallies should run";
     // The discharge's numbers (the fill's differ by design: the cut run reused the first run's
     // settled packing, so it reports no settling of its own).

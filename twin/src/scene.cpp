@@ -1,7 +1,9 @@
 #include "silotwin/twin/scene.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -137,6 +139,8 @@ RunSettings ReadRun(const TomlSection& root, bool piston_present) {
     t.fail("stall_s", fmt::format("must be shorter than duration_s = {:g} (got {:g})", r.duration_s,
                                   r.stall_s));
   r.threads = static_cast<int>(t.optional_integer("threads", 0, 1024).value_or(1));
+  r.double_springs =
+      t.choice("spring_precision", {"float", "double"}, std::string("float")) == "double";
   return r;
 }
 
@@ -181,6 +185,11 @@ ScalingSettings ReadScaling(const TomlSection& root, const Experiment& exp) {
 }
 
 }  // namespace
+
+int RunSettings::thread_count() const {
+  if (threads > 0) return threads;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
 
 double Scene::grains_per_parcel() const {
   const double c = scaling.coarse_graining;

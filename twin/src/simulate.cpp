@@ -119,7 +119,8 @@ Twin BuildTwin(const Scene& s, double dt) {
   dem::Settings st;
   st.dt_s = dt;
   st.skin_m = 0.3 * s.parcel_diameter_m();
-  st.threads = s.run.threads;
+  st.threads = s.run.thread_count();
+  st.springs = s.run.double_springs ? dem::SpringPrecision::kDouble : dem::SpringPrecision::kFloat;
   st.rolling = s.material.rolling_friction > 0 ? dem::RollingModel::kCdt : dem::RollingModel::kNone;
   st.force_step = s.time_step.allow_above_limit;
   st.expected_impact_speed_m_s = ExpectedImpactSpeed(s);
@@ -808,7 +809,7 @@ void Simulation::write_outputs(const std::string& status) const {
   run.numbers["parcels_at_opening"] = static_cast<double>(b_.parcels_at_open);
   run.numbers["fill_time_s"] = b_.fill_time_s;
   run.numbers["settle_ke_per_parcel_J"] = b_.settle_ke;
-  run.numbers["threads"] = s_.run.threads;
+  run.numbers["threads"] = s_.run.thread_count();
   // The settled column's own bulk density (MeasureColumnPacking), beside the experiment file's.
   run.numbers["packing_number_density_per_m3"] = b_.packing.parcels_per_m3 * s_.grains_per_parcel();
   run.numbers["packing_fraction"] = b_.packing.solid_fraction;
@@ -972,15 +973,15 @@ std::string PackingKeyText(const Scene& s, double dt_s) {
       "bulk={:.17g}; piston H={:.17g} D={:.17g} mm; parcels={} dist={} spread={:.17g} seed={} "
       "settle={:.17g} J max={:.17g} s packing={} unit={:.17g}; material Y={:.17g} nu={:.17g} "
       "e={:.17g} mu={:.17g} mu_w={:.17g} mu_r={:.17g}; dt={:.17g} s threads={}; coarse={:.17g} "
-      "softening={:.17g}",
+      "softening={:.17g} springs={}",
       VersionDetail(), e.silo.diameter_mm, e.silo.height_mm, e.grains.diameter_mm,
       e.grains.density_kg_m3, e.grains.bulk_density_kg_m3, e.piston.height_mm, e.piston.diameter_mm,
       s.fill.packing ? -1 : s.parcel_count(), ToString(s.fill.size_distribution),
       s.fill.size_spread, s.fill.seed, s.fill.settle_ke_per_grain_J, s.fill.settle_max_s,
       packing_hash, s.fill.packing_unit_m, s.material.young_modulus_Pa, s.material.poisson_ratio,
       s.material.restitution, s.material.friction, s.material.wall_friction,
-      s.material.rolling_friction, dt_s, s.run.threads, s.scaling.coarse_graining,
-      s.scaling.stiffness_softening);
+      s.material.rolling_friction, dt_s, s.run.thread_count(), s.scaling.coarse_graining,
+      s.scaling.stiffness_softening, s.run.double_springs ? "double" : "float");
 }
 
 std::string PackingKey(const Scene& s, double dt_s) {

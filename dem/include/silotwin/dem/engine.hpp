@@ -1,5 +1,6 @@
 // silotwin::dem::Engine — a DEM engine for spheres with the Hertz–Mindlin law of docs/engine.md
-// (LIGGGHTS `model hertz tangential history`), walls, one-DOF bodies, Verlet lists and OpenMP.
+// (LIGGGHTS `model hertz tangential history`), walls, one-DOF bodies, Verlet lists and
+// threads (its own team, dem/src/thread_team.hpp).
 //
 // Contract:
 //  * Declare, then step. Add materials, bodies, walls and grains; the first step() validates the
@@ -72,7 +73,8 @@ struct Settings {
   double dt_s = 0.0;          // time step; required (> 0)
   Vec3 gravity{0, 0, -9.81};  // m/s^2
   double skin_m = 0.0;        // Verlet skin; required (> 0). Rebuild when a grain moved > skin/2
-  int threads = 1;            // OpenMP threads (results reproducible for a given count)
+  // Threads of the engine's team (0: one per core); results are reproducible for a given count.
+  int threads = 1;
   RollingModel rolling = RollingModel::kNone;
   SpringPrecision springs = SpringPrecision::kFloat;
   // Step check: dt must not exceed these fractions of the Rayleigh time of the smallest grain and

@@ -15,7 +15,8 @@
 //                size_spread, seed, settle_ke_per_grain_J, packing (an "x y z r" file),
 //                packing_unit
 //   [piston]     present, overweight_g (else the experiment's), settle_s
-//   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads
+//   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads,
+//                spring_precision = "float" | "double"
 //   [output]     interval_s, Q_window_s
 //   [snapshots]  interval_s (0 = none), during_fill
 //   [scaling]    stiffness_softening (>= 1: Y used = Y / softening), coarse_graining (>= 1)
@@ -76,6 +77,10 @@ struct RunSettings {
       1.0;                // discharge time limit (the only rule for kTime, a bound for the others)
   double stall_s = 0.05;  // empty: no grain crossed for this long; landed: piston still this long
   int threads = 1;        // 0 = all available
+  bool double_springs = false;  // spring_precision = "double": the engine's springs in double
+  // The engine's thread count: threads, or 0 resolved to this machine's cores (what a run, its
+  // packing key and its resume state are made with: results are reproducible for a given count).
+  int thread_count() const;
 };
 
 struct OutputSettings {
