@@ -5,6 +5,10 @@
 #include <cmath>
 #include <numbers>
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
 #include <fmt/format.h>
 
 #include "engine_impl.hpp"
@@ -26,7 +30,23 @@ double Tallies::total_dissipated_J() const {
 // ------------------------------------------------------------------------------------------------
 // Engine
 
+namespace {
+// Large arrays (from 128 KiB: the grain arrays and the list of any real scene) straight from the
+// system and back. glibc otherwise raises its mmap threshold to the size of the largest array
+// freed, after which such arrays come from the heap, whose freed pages stay resident until
+// trimmed; a list rebuild frees the old list and grain arrays while it makes the new ones, so the
+// process's peak then reached 1.6x the engine's arrays instead of 1.4x (bench/README.md).
+// Process-wide and set once: the value is glibc's own default, only its drift is stopped.
+void FixMmapThreshold() {
+#ifdef __GLIBC__
+  static const bool fixed = mallopt(M_MMAP_THRESHOLD, 128 * 1024) == 1;
+  (void)fixed;
+#endif
+}
+}  // namespace
+
 Engine::Engine(const Settings& settings) : impl_(std::make_unique<Impl>()) {
+  FixMmapThreshold();
   impl_->settings = settings;
   impl_->scratch.resize(1);
 }
