@@ -30,14 +30,14 @@ constexpr double kR = testing::kTestRadius, kRho = testing::kTestDensity;
 
 struct LawVariant {
   RollingModel rolling = RollingModel::kNone;
-  int tallies = 0;  // 0 off, 1 first-order, 2 exact
+  int tallies = 0;  // 0 off, 1 first-order, 2 exact, 3 balance (W_D from the energy balance)
   SpringPrecision springs = SpringPrecision::kFloat;
   bool two_materials = false;
   int threads = 1;
 };
 
 std::string Name(const LawVariant& v) {
-  static const char* kTally[] = {"off", "power", "exact"};
+  static const char* kTally[] = {"off", "power", "exact", "balance"};
   return std::string("rolling ") + (v.rolling == RollingModel::kCdt ? "cdt" : "none") +
          " tallies " + kTally[v.tallies] + " springs " +
          (v.springs == SpringPrecision::kFloat ? "float" : "double") + " materials " +
@@ -157,7 +157,9 @@ Scene Make(const LawVariant& v) {
   for (std::size_t i = 0; i < e.size(); ++i)
     e.set_velocity(i, e.velocities()[i], {2000 * u(rng), 2000 * u(rng), 2000 * u(rng)});
   if (v.tallies > 0) {
-    e.enable_tallies(true, v.tallies == 2 ? TallyMode::kExact : TallyMode::kPower);
+    constexpr TallyMode kMode[] = {TallyMode::kPower, TallyMode::kPower, TallyMode::kExact,
+                                   TallyMode::kBalance};
+    e.enable_tallies(true, kMode[v.tallies]);
     StressRegion all;
     all.z_max = 0.6 * kBox;  // a slab: grains inside and outside it
     e.set_stress_region(all);
@@ -252,7 +254,7 @@ Reference ReferenceStep(const Scene& scene, const EngineState& st, const Setting
 TEST(ContactLaw, EveryVariantMatchesTheReference) {
   std::map<std::string, std::vector<Vec3>> motion;  // positions after the run, per variant
   for (RollingModel rolling : {RollingModel::kNone, RollingModel::kCdt})
-    for (int tallies : {0, 1, 2})
+    for (int tallies : {0, 1, 2, 3})
       for (SpringPrecision springs : {SpringPrecision::kFloat, SpringPrecision::kDouble})
         for (bool two : {false, true})
           for (int threads : {1, 2}) {
@@ -293,10 +295,12 @@ TEST(ContactLaw, EveryVariantMatchesTheReference) {
                 ds = std::max(ds, std::abs(t.stress_sum[a] - ref.stress[a]));
               }
               EXPECT_LT(ds, tol * s_max) << Name(variant);
-              EXPECT_GT(t.dissipated_sliding_J, 0) << "some contacts should slide";
-              EXPECT_GT(t.dissipated_tangential_J, 0) << "some should stick";
-              if (rolling == RollingModel::kCdt) {
-                EXPECT_GT(t.dissipated_rolling_J, 0);
+              if (tallies != 3) {  // the balance books no mechanism: W_D is its remainder
+                EXPECT_GT(t.dissipated_sliding_J, 0) << "some contacts should slide";
+                EXPECT_GT(t.dissipated_tangential_J, 0) << "some should stick";
+                if (rolling == RollingModel::kCdt) {
+                  EXPECT_GT(t.dissipated_rolling_J, 0);
+                }
               }
             }
             std::printf("%s: |df| / f_max = %.1e, |dT| / T_max = %.1e\n", Name(variant).c_str(),
