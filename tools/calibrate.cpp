@@ -122,7 +122,7 @@ CommandRunner SetupCalibrate(CLI::App& cmd) {
                  "replays run in parallel without MPI; under mpirun or srun one per rank")
       ->check(CLI::Range(1, 256));
   cmd.add_option("--threads-per-rank", a->threads_per_rank,
-                 "OpenMP threads of each replay, in a rank or a local job")
+                 "engine threads of each replay, in a rank or a local job")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   cmd.add_option("--max-iterations", a->max_iterations, "Ceres iterations")

@@ -117,7 +117,7 @@ CommandRunner SetupSweep(CLI::App& cmd) {
                  "srun one run per rank")
       ->check(CLI::Range(1, 1024));
   cmd.add_option("--threads-per-rank", a->threads_per_rank,
-                 "OpenMP threads of each run, in a rank or a local job (default: the scene's "
+                 "engine threads of each run, in a rank or a local job (default: the scene's "
                  "[run] threads); a run's result is reproducible for a given count")
       ->check(CLI::Range(1, 1024));
   cmd.add_flag("--retry-failed", a->retry_failed, "run the rows that failed before again");

@@ -71,7 +71,7 @@ std::string EncodeSummary(const twin::SimulateSummary& s, int threads, double cp
   return w.take();
 }
 
-// CPU seconds of the calling thread: a run's own when it runs one thread (OpenMP runs a
+// CPU seconds of the calling thread: a run's own when it runs one thread (the engine runs a
 // one-thread team on the thread that meets it).
 double ThreadCpuSeconds() {
   timespec t{};

@@ -93,10 +93,11 @@ std::string MachineIdentity() {
 }
 
 std::string SpeedKey(const Scene& s) {
-  return fmt::format("silotwin engine speed 1; {}; {}; threads {}; rolling {}; wall material {}",
+  return fmt::format("silotwin engine speed 2; {}; {}; threads {}; rolling {}; wall material {}; springs {}",
                      BuildIdentity(), MachineIdentity(), s.run.threads,
                      s.material.rolling_friction > 0 ? "CDT" : "none",
-                     s.material.wall_friction != s.material.friction ? "own" : "the grains'");
+                     s.material.wall_friction != s.material.friction ? "own" : "the grains'",
+                     s.run.double_springs ? "double" : "float");
 }
 
 std::filesystem::path SpeedFile(const std::filesystem::path& dir, const std::string& key) {
@@ -229,7 +230,7 @@ EngineSpeed MeasureEngineSpeed(const Scene& scene, const std::filesystem::path& 
   EngineSpeed sp;
   sp.load_average = LoadAverage();
   std::tie(sp.plain_per_s, sp.plain_per_cpu_s) = Rates(t.engine, kCalibrationSteps);
-  t.engine.enable_tallies(true, dem::TallyMode::kExact);
+  t.engine.enable_tallies(true, dem::TallyMode::kBalance);  // silotwin simulate's W_D
   t.engine.run(2);
   std::tie(sp.tallied_per_s, sp.tallied_per_cpu_s) = Rates(t.engine, kCalibrationSteps);
   sp.threads = scene.run.threads;

@@ -81,7 +81,7 @@ void Simulation::set_stress_region() {
 void Simulation::open_orifice() {
   t_.engine.set_wall_enabled(t_.plug, false);
   t_.engine.set_wall_enabled(t_.base, true);
-  if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+  if (o_.energy_balance) t_.engine.enable_tallies(true, EnergyTally(o_));
   b_.column_h_m = s_.piston.present
                       ? t_.engine.body(t_.piston).z_m
                       : FreeSurface_m(t_.engine, tube_radius_, 2 * s_.parcel_diameter_m());

@@ -1,5 +1,6 @@
 #include "silotwin/twin/scene.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -146,6 +147,8 @@ RunSettings ReadRun(const TomlSection& root, bool piston_present) {
   // estimate see the count the run uses).
   if (r.threads == 0)
     r.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  r.double_springs =
+      t.choice("spring_precision", {"float", "double"}, std::string("float")) == "double";
   return r;
 }
 

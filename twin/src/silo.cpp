@@ -26,6 +26,7 @@ Twin BuildTwin(const Scene& s, double dt) {
   st.dt_s = dt;
   st.skin_m = 0.3 * s.parcel_diameter_m();
   st.threads = s.run.threads;
+  st.springs = s.run.double_springs ? dem::SpringPrecision::kDouble : dem::SpringPrecision::kFloat;
   st.rolling = s.material.rolling_friction > 0 ? dem::RollingModel::kCdt : dem::RollingModel::kNone;
   st.force_step = s.time_step.allow_above_limit;
   st.expected_impact_speed_m_s = ExpectedImpactSpeed(s);

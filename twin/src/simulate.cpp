@@ -270,7 +270,7 @@ void Simulation::load_resume() {
   // again.
   if (b_.phase == Phase::kDischarge && b_.t_open_s > 0) {
     if (s_.piston.present) t_.engine.set_body_load(t_.piston, 0.0);  // else it stays parked
-    if (o_.energy_balance) t_.engine.enable_tallies(true, dem::TallyMode::kExact);
+    if (o_.energy_balance) t_.engine.enable_tallies(true, EnergyTally(o_));
     set_stress_region();
   }
   spdlog::info("resumed {} at t = {:.4f} s ({} parcels)", file.string(), t_.engine.time_s(),
@@ -397,7 +397,7 @@ std::string PackingKeyText(const Scene& s, double dt_s) {
       "bulk={:.17g}; piston H={:.17g} D={:.17g} mm; parcels={} fill={} dist={} spread={:.17g} "
       "seed={} settle={:.17g} J max={:.17g} s packing={} unit={:.17g}; material Y={:.17g} "
       "nu={:.17g} e={:.17g} mu={:.17g} mu_w={:.17g} mu_r={:.17g}; dt={:.17g} s threads={}; "
-      "coarse={:.17g} softening={:.17g}",
+      "coarse={:.17g} softening={:.17g} springs={}",
       VersionDetail(), e.silo.diameter_mm, e.silo.height_mm, e.grains.diameter_mm,
       e.grains.density_kg_m3, e.grains.bulk_density_kg_m3, e.piston.height_mm, e.piston.diameter_mm,
       s.fill.packing ? -1 : s.parcel_count(), ToString(s.fill.method),
@@ -405,7 +405,8 @@ std::string PackingKeyText(const Scene& s, double dt_s) {
       s.fill.settle_ke_per_grain_J, s.fill.settle_max_s, packing_hash, s.fill.packing_unit_m,
       s.material.young_modulus_Pa, s.material.poisson_ratio, s.material.restitution,
       s.material.friction, s.material.wall_friction, s.material.rolling_friction, dt_s,
-      s.run.threads, s.scaling.coarse_graining, s.scaling.stiffness_softening);
+      s.run.threads, s.scaling.coarse_graining, s.scaling.stiffness_softening,
+      s.run.double_springs ? "double" : "float");
 }
 
 std::string PackingKey(const Scene& s, double dt_s) {

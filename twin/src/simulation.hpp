@@ -17,6 +17,12 @@
 
 namespace silotwin::twin {
 
+// The tally an energy-balance run keeps: W_D from the balance itself (the default), or from the
+// exact per-contact tally that validates it.
+inline dem::TallyMode EnergyTally(const SimulateOptions& o) {
+  return o.exact_dissipation ? dem::TallyMode::kExact : dem::TallyMode::kBalance;
+}
+
 using Clock = std::chrono::steady_clock;
 
 class Simulation {

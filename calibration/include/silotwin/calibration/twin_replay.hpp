@@ -26,7 +26,7 @@ namespace silotwin::calib {
 class TwinReplay : public ReplayModel {
  public:
   // `work_dir` holds the scratch runs and the packing cache; created if missing. Each replay runs
-  // `threads` OpenMP threads (the calibration runs replays in parallel besides).
+  // `threads` engine threads (the calibration runs replays in parallel besides).
   TwinReplay(twin::Scene scene, std::filesystem::path work_dir, int threads = 1);
 
   const Experiment& experiment() const override { return scene_.experiment; }

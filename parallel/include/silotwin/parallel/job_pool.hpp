@@ -12,7 +12,7 @@
 //          on a thread of its own as worker 0 and alone sees the results (it writes); every other
 //          rank serves jobs inside StartJobPool until rank 0's pool is destroyed, and then gets
 //          nullptr back (its command has nothing left to do). Only rank 0's main thread calls MPI
-//          (MPI_THREAD_FUNNELED); each job may run OpenMP threads of its own.
+//          (MPI_THREAD_FUNNELED); each job may run threads of its own (the engine's team).
 // Open MPI without fault tolerance ends the whole job when a rank dies: the results rank 0 had
 // received are whatever the caller already wrote (a sweep's summary), so only the jobs running at
 // that moment are lost.

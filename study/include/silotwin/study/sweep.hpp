@@ -58,7 +58,7 @@ struct RowRecord {
 
 struct SweepOptions {
   std::filesystem::path dir;
-  int threads_per_run = 0;  // OpenMP threads of each run; 0: the scene's [run] threads
+  int threads_per_run = 0;  // engine threads of each run; 0: the scene's [run] threads
   bool retry_failed = false;
   const std::atomic<bool>* interrupt = nullptr;  // set (by a signal): runs save their state, stop
 };

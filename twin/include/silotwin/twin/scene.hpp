@@ -15,7 +15,8 @@
 //                "deposition", size_distribution, size_spread, seed, settle_ke_per_grain_J,
 //                settle_max_s, packing (an "x y z r" file, instead of a method), packing_unit
 //   [piston]     present, overweight_g (else the experiment's), settle_s
-//   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads
+//   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads,
+//                spring_precision = "float" | "double"
 //   [output]     interval_s, Q_window_s, checkpoint_min (0 = none; default: every 5 min for a
 //                run projected past 10 min)
 //   [snapshots]  interval_s (0 = none), during_fill
@@ -87,6 +88,7 @@ struct RunSettings {
       1.0;                // discharge time limit (the only rule for kTime, a bound for the others)
   double stall_s = 0.05;  // empty: no grain crossed for this long; landed: piston still this long
   int threads = 1;        // the file's 0 (all available) is resolved to the machine's count
+  bool double_springs = false;  // spring_precision = "double": the engine's springs in double
 };
 
 struct OutputSettings {
