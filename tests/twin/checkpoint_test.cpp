@@ -106,11 +106,6 @@ bool WaitForCheckpoint(SimulateProcess& p, const std::filesystem::path& resume_f
 
 class CheckpointTest : public SimulateTest {};
 
-// The tallied columns: the engine's exact dissipation tally keeps each contact's last force
-// outside its state, so the first step after a resume is not tallied (see
-// InterruptedRunResumesBitExactly); everything else, the motion, is bit-exact.
-bool Tallied(const std::string& column) { return column == "W_D_W" || column == "W_D_star"; }
-
 TEST_F(CheckpointTest, RunKilledWithSigkillResumesFromItsLastCheckpointBitExactly) {
   SceneOptions o;
   o.fill_mm = 6;
@@ -148,22 +143,9 @@ TEST_F(CheckpointTest, RunKilledWithSigkillResumesFromItsLastCheckpointBitExactl
   EXPECT_FALSE(PathExists(resume));
 
   const silotwin::Run a = ReadRuns(dir_ / "whole.h5").at(0), b = ReadRuns(out).at(0);
-  ASSERT_EQ(a.rows(), b.rows());
   EXPECT_GT(a.numbers.at("grains_out"), 20);
-  for (const auto& col : a.columns) {
-    const auto& other = b.at(col.name).values;
-    for (std::size_t i = 0; i < col.values.size(); ++i) {
-      if (std::isnan(col.values[i])) {  // no piston: NaN columns
-        EXPECT_TRUE(std::isnan(other[i])) << col.name << " row " << i;
-        continue;
-      }
-      if (Tallied(col.name))
-        ASSERT_NEAR(other[i], col.values[i], 0.01 * std::abs(col.values[i]))
-            << col.name << " row " << i;
-      else
-        ASSERT_EQ(col.values[i], other[i]) << col.name << " row " << i;
-    }
-  }
+  // Every column, the tallies too: the resume state holds every tally and its memories.
+  ExpectSameSeries(a, b, "killed twice and resumed");
   EXPECT_EQ(a.numbers.at("fill_time_s"), b.numbers.at("fill_time_s"));
   EXPECT_EQ(a.numbers.at("grains_out"), b.numbers.at("grains_out"));
 }
