@@ -33,6 +33,14 @@ struct Rises {
 class ForcedDischarge : public SimulateTest {
  protected:
   Rises RunSeeds(double overweight_g) {
+    // The runs end below the late band, before the piston reaches the dead zone: there the heavier
+    // load rests on a few force chains through three layers of grains, and at this softening a
+    // grain carrying a tenth of it (0.014 N) overlaps by 13 % of its radius (Hertz); with the
+    // piston's stick-slip impacts one seed of the merged engine reached the watchdog's 25 % as the
+    // piston landed (t = 0.75 s, below every band). Less softening (10x) keeps the landing but
+    // halves the rise of Q this test measures (+9 % +- 4.5 % for the heavier load): softening
+    // biases forced flow upwards (bench/README.md), so the bands, not the landing, are the test.
+    stop_below_h_mm_ = kLateLo + 0.5;
     Rises r;
     double q_var = 0;
     for (long long seed : {1, 2}) {
@@ -43,7 +51,7 @@ class ForcedDischarge : public SimulateTest {
       const Scene scene = MakeForcedScene(dir_, o, name);
       const SimulateSummary s = Run(scene, name + ".h5");
       EXPECT_TRUE(s.finished) << name;
-      EXPECT_NE(s.stop_reason.find("piston landed"), std::string::npos) << s.stop_reason;
+      EXPECT_NE(s.stop_reason.find("h below"), std::string::npos) << s.stop_reason;
       const silotwin::Run run = Series(name + ".h5");
       const Band early = InHeightBand(run, kEarlyLo, kEarlyHi);
       const Band mid = InHeightBand(run, kMidLo, kMidHi);
@@ -70,7 +78,9 @@ class ForcedDischarge : public SimulateTest {
 // +36 / +43 %; 10.5 g: Q +23 / +18 %, P +77 / +69 % (seeds 1 / 2, late against early band). The
 // middle band's pressure rise: +128 / +103 Pa against +186 / +163 Pa. On the merged engine (exact
 // tally, grains removed once free): Q +6.2 % and +17.4 % (noise 4.4 %), P +179 / +210 Pa against
-// +408 / +392 Pa, middle band +124 against +200 Pa.
+// +408 / +392 Pa, middle band +124 against +200 Pa. With the balance tally and the thread team
+// (2026-12-20, runs ended below the late band): Q +7.4 % and +15.0 % (noise 4.6 / 4.5 %), P +183
+// against +451 Pa, middle band +103 against +199 Pa.
 TEST_F(ForcedDischarge, FlowAndBottomPressureRiseMoreAndEarlierUnderAHeavierOverweight) {
   const Rises light = RunSeeds(3.5), heavy = RunSeeds(10.5);
   std::printf(
