@@ -46,6 +46,7 @@ struct SimulateArgs {
   std::string packings;
   bool resume = false;
   bool no_energy_balance = false;
+  bool exact_dissipation = false;
 };
 
 }  // namespace
@@ -63,6 +64,10 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
   cmd.add_flag("--no-energy-balance", a->no_energy_balance,
                "skip the energy tallies (no W_D, P_mean or energy closure; faster): a run read for "
                "Q, h and P_bottom only");
+  cmd.add_flag("--exact-dissipation", a->exact_dissipation,
+               "W_D from the exact per-contact tally instead of the energy balance (slower): the "
+               "energy closure then checks the balance; the default's W_D is its remainder")
+      ->excludes("--no-energy-balance");
   cmd.footer(
       "Examples:\n"
       "  silotwin simulate data_samples/scenes/unforced_small.toml -o unforced.h5 --csv "
@@ -85,6 +90,7 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
                           : std::filesystem::path(a->packings);
     o.resume = a->resume;
     o.energy_balance = !a->no_energy_balance;
+    o.exact_dissipation = a->exact_dissipation;
     const twin::SimulateSummary s = [&] {
       const InterruptGuard interrupt;
       o.interrupt = interrupt.flag();
@@ -109,8 +115,13 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
     fmt::print("  Beverloo         Q = {:.4g} grains/s (C = {:g}, k = {:g})\n",
                scene.experiment.beverloo_flow_per_s(), scene.experiment.beverloo.C,
                scene.experiment.beverloo.k);
-    if (o.energy_balance)
-      fmt::print("  energy closure   {:.3g} % of the work put in\n", 100 * s.closure_error);
+    if (o.exact_dissipation)
+      fmt::print("  energy closure   {:.3g} % of the work put in (exact dissipation tally)\n",
+                 100 * s.closure_error);
+    else if (o.energy_balance)
+      fmt::print(
+          "  energy balance   W_D is the balance's remainder (closure by construction; "
+          "--exact-dissipation checks it)\n");
     fmt::print("  speed            {:.1f} s wall, {:.3g} particle-steps/s\n", s.wall_s,
                s.particle_steps_per_s);
     PrintPhase("settle", s.settle);
