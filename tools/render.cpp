@@ -107,6 +107,7 @@ CommandRunner SetupRender(CLI::App& cmd) {
   cmd.add_option("--flicker", a->s.flicker, "relative lighting flicker amplitude");
   cmd.add_flag("--clamp", a->s.clamp, "a clamp of the lab stand in front of the tube");
   cmd.add_option("--clamp-z-mm", a->s.clamp_z_mm, "height of the clamp's lower edge");
+  cmd.add_option("--clamp-height-mm", a->s.clamp_height_mm, "the clamp's height");
   cmd.add_option("--streaks", a->s.streaks, "number of reflection streaks on the glass");
   cmd.add_option("--clinging-grains", a->s.clinging_grains, "grains stuck to the front glass");
   cmd.add_option("--shake", a->s.shake_px, "rig shake amplitude, px");
