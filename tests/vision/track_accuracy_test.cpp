@@ -77,9 +77,10 @@ const Case kCases[] = {
     // Grains stuck on the glass: 0.037 px RMS, max 0.11 px (they make a small exposure fit a
     // little better, which the tracker then models)
     {"clinging_grains", [](RenderSettings& s) { s.clinging_grains = 12; }, ".mkv", 0.06, 0.16},
-    // A clamp bar (12 mm) crossing the piston's path: 0.051 px RMS, max 0.27 px where the bottom
-    // face passes behind it, Q 0.69 % RMS.
-    {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.1, 0.4},
+    // A clamp bar (12 mm) crossing the piston's path: its rows are found and left out of every
+    // frame, 0.013 px RMS, max 0.034 px, Q 0.15 % (0.051 px, max 0.27 px where the bottom face
+    // passed behind it, while the rows were only down-weighted).
+    {"clamp", [](RenderSettings& s) { s.clamp = true; }, ".mkv", 0.03, 0.07},
     // Shake (0.7 px both axes): the base is registered every frame, so h and Q follow the
     // piston relative to the rig: 0.040 px RMS, max 0.068 (0.017 before the axis came from the
     // piston's faces, which shake with the rig), Q 0.27 % RMS.

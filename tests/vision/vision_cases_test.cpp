@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <sstream>
 
@@ -125,6 +126,85 @@ TEST(GlassRender, TrackedWithAndWithoutCameraKeys) {
     EXPECT_LE(a.q_rel_rms, 0.01);
   }
   std::filesystem::remove_all(dir);
+}
+
+// A clamp of the stand in front of the tube on the glass look (noise, H.264): its rows are found
+// as the ones that fit no piston position, and the piston is fitted from its visible rows. Every
+// frame with a face behind the clamp (from the truth: the face's row within the clamp's rows) is
+// flagged as that face hidden, none whose faces are clear of it by 4 rows is, every frame is
+// tracked, and the row stays within issue 16's 0.1 px RMS over all frames and over the
+// face-hidden ones (measured: 0.069 px and 0.079 px, max 0.29 px; 0.15 px and 1.05 px before the
+// clamp's rows were taken out, when the run exited 1).
+struct ClampRun {
+  silotwin::Run truth, run;
+  double clamp_top = 0, clamp_bottom = 0;  // the clamp's rows in the image
+};
+
+ClampRun TrackClamp(double clamp_z_mm, double clamp_height_mm, const std::string& name) {
+  const Experiment e = testing::TestExperiment(true);
+  RenderSettings s = testing::SmallCamera();
+  s.glass = s.ruler = true;
+  s.noise_sigma = 3;
+  s.codec = Codec::kH264;
+  s.clamp = true;
+  s.clamp_z_mm = clamp_z_mm;
+  s.clamp_height_mm = clamp_height_mm;
+  const auto dir = testing::ScratchDir(name);
+  const auto video = dir / (name + ".mp4");
+  ClampRun c;
+  c.truth = RenderVideo(e, Trajectory::ForcedDischarge(e, 0.0), s, video);
+  c.run = MakeMeasurementRun(TrackVideo(video, e), e, name);
+  std::filesystem::remove_all(dir);
+  c.clamp_bottom = *s.base_y_px - s.clamp_z_mm / *s.mm_per_px;
+  c.clamp_top = c.clamp_bottom - s.clamp_height_mm / *s.mm_per_px;
+  return c;
+}
+
+TEST(GlassRender, ClampHidingAFaceIsFlaggedAndCarriedByTheOther) {
+  const ClampRun c = TrackClamp(90.0, 12.0, "clamp");
+  const Experiment e = testing::TestExperiment(true);
+  const double height_px = e.piston.height_mm / 0.45;
+  const auto& yt = c.truth.at("piston_y_px").values;
+  const auto& y = c.run.at("piston_y_px").values;
+  const auto& flags = c.run.at("flags").values;
+  ASSERT_EQ(y.size(), yt.size());
+  auto behind = [&](double row, double margin) {
+    return row > c.clamp_top - margin && row < c.clamp_bottom + margin;
+  };
+  double s2 = 0, hidden2 = 0;
+  int tracked = 0, hidden = 0;
+  for (std::size_t i = 0; i < y.size(); ++i) {
+    const int f = static_cast<int>(flags[i]);
+    const double bottom = yt[i], top = yt[i] - height_px;
+    // behind the clamp: flagged; clear of it by 4 rows: not
+    EXPECT_TRUE(!behind(bottom, 0) || (f & kBottomHidden)) << "frame " << i;
+    EXPECT_TRUE(!behind(top, 0) || (f & kTopHidden)) << "frame " << i;
+    EXPECT_TRUE(behind(bottom, 4) || !(f & kBottomHidden)) << "frame " << i;
+    EXPECT_TRUE(behind(top, 4) || !(f & kTopHidden)) << "frame " << i;
+    if (!std::isfinite(y[i])) continue;
+    ++tracked;
+    const double err2 = std::pow(y[i] - yt[i], 2);
+    s2 += err2;
+    if (f & (kBottomHidden | kTopHidden)) hidden2 += err2, ++hidden;
+  }
+  const double rms = std::sqrt(s2 / tracked), hidden_rms = std::sqrt(hidden2 / hidden);
+  std::cout << fmt::format(
+      "clamp: {} of {} frames tracked, RMS {:.4f} px; {} face-hidden, RMS "
+      "{:.4f} px\n",
+      tracked, y.size(), rms, hidden, hidden_rms);
+  EXPECT_GE(tracked, 0.9 * static_cast<double>(y.size()));
+  EXPECT_GE(hidden, 15);  // each face crosses the 27 rows at ~3 rows per frame
+  EXPECT_LE(rms, 0.1);
+  EXPECT_LE(hidden_rms, 0.1);
+  EXPECT_EQ(TrustProblem(c.run), "");
+}
+
+// A clamp taller than the piston (60 mm over the 37 mm piston, 40 to 100 mm above the base) hides
+// both faces, then the whole piston, in a sixth of the run: nothing can carry h there, and the run
+// is refused.
+TEST(GlassRender, ClampHidingThePistonIsRefused) {
+  const ClampRun c = TrackClamp(40.0, 60.0, "tall_clamp");
+  EXPECT_NE(TrustProblem(c.run), "");
 }
 
 }  // namespace

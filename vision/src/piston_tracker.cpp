@@ -23,6 +23,7 @@ using refinement::Window;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
@@ -105,6 +106,14 @@ struct PistonTracker::State {
   std::vector<StoredProfile> piston_profiles, base_profiles;
   Registrations piston_regs, base_regs;
   std::vector<double> piston_blur;
+  // image rows of a static occluder, counted as the piston passes them (CountOccluder)
+  struct OccluderRow {
+    int positions = 0, misfits = 0;
+    double counted_at = kNaN, misfit_lo = kInf, misfit_hi = -kInf;
+    bool hidden = false;
+  };
+  std::vector<OccluderRow> occluder;
+  int occluded_first = std::numeric_limits<int>::max(), occluded_last = -1;
   // the prediction of the next frame's shift and the typical frame's fit
   int search = 8, wide_search = 8;
   double last_shift = 0, prev_shift = 0, typical_residual = 1e-3, typical_decorrelation = 0;
@@ -147,6 +156,9 @@ struct PistonTracker::State {
                     double& spacing);
   void LocateFaces(const std::vector<double>& ref_samples, double ref_origin, double spacing);
   void Calibrate();
+  void CountOccluder(const StoredProfile& sp, const Registration& r);
+  void HideOccluded(StoredProfile& sp) const;
+  void MaskStaticOccluder();
   void CheckFaces();
   double FaceResidual(std::size_t i, double face) const;
 };
@@ -273,6 +285,7 @@ void PistonTracker::Init(const Frame& first, double full_scale, const std::strin
   s.result.scene.band_half_px = half_band;
   s.sampler.emplace(*s.camera, cal.axis_x_px, half_band, 0, size.height);
   s.axial = s.Normalise(s.sampler->Sample(first.gray, 0, size.height));
+  s.occluder.assign(s.axial.size(), {});
   s.FindFaces(guess);
   s.FindBase(ideal, segs, guess);
 
@@ -300,6 +313,7 @@ std::optional<Registration> PistonTracker::State::RegisterPiston(const cv::Mat& 
                                                                  StoredProfile& sp) {
   const double predicted = good >= 2 ? 2 * last_shift - prev_shift : last_shift;
   sp = Sample(gray, piston_win, predicted, search);
+  HideOccluded(sp);
   const Window& w = piston_win;
   std::optional<Registration> direct_reg;
   if (good >= 3 && opt.direct_refinement) {
@@ -319,6 +333,7 @@ std::optional<Registration> PistonTracker::State::RegisterPiston(const cv::Mat& 
   const double decorrelation = search_reg ? 1 - search_reg->correlation : 2.0;
   if (searched >= 1 && decorrelation > std::max(0.05, 4 * typical_decorrelation)) {
     StoredProfile wide = Sample(gray, piston_win, predicted, wide_search + 2);
+    HideOccluded(wide);
     RegistrationParams p = piston_params;
     p.search_radius = wide_search;
     auto wide_reg = Register(piston_ref, w.first, w.last, wide.values, wide.origin, predicted, p);
@@ -340,6 +355,7 @@ std::optional<double> PistonTracker::Update(const Frame& f) {
   const auto t0 = Clock::now();
   StoredProfile sp;
   const std::optional<Registration> reg = s.RegisterPiston(f.gray, sp);
+  if (reg) s.CountOccluder(sp, *reg);
   StoredProfile bp;
   std::optional<Registration> breg;
   if (s.base_in_view && s.opt.track_base) {
@@ -501,8 +517,68 @@ void PistonTracker::State::Calibrate() {
   }
 }
 
+// A static occluder (a clamp of the stand in front of the tube) hides the same image rows
+// whatever the piston's position, while a mismatch of the piston's own (a face fitted a row off,
+// a grain on it, the column's grains beside a face) moves with it or comes and goes. An image row
+// that does not fit (beyond the Tukey cutoff) at more than half of the distinct piston positions
+// (a row or more apart) whose window covered it, at least six, over which the piston moved more
+// than the window's margin (so not just the rows beyond a face), is hidden from then on, with a
+// row each side for the occluder's blurred edges. Counted while the video is read, so that the
+// occluder's edges cannot capture the first pass's registration behind it.
+void PistonTracker::State::CountOccluder(const StoredProfile& sp, const Registration& r) {
+  constexpr int kPositions = 6, kEdge = 1;
+  const int rows = static_cast<int>(occluder.size());
+  const double cutoff = piston_params.tukey_c * std::max(r.residual_rms, piston_params.noise_floor);
+  for (std::size_t k = 0; k < sp.values.size(); ++k) {
+    const double y = sp.origin + static_cast<double>(k);
+    const double x = y - r.shift;
+    if (x < piston_win.first || x > piston_win.last || y >= rows || !std::isfinite(sp.values[k]))
+      continue;
+    OccluderRow& o = occluder[static_cast<std::size_t>(y)];
+    if (std::abs(r.shift - o.counted_at) < 1.0) continue;
+    o.counted_at = r.shift;
+    ++o.positions;
+    if (std::abs(sp.values[k] - ModelValue(piston_ref, piston_win.first, piston_win.last, r,
+                                           piston_params, y)) > cutoff) {
+      ++o.misfits;
+      o.misfit_lo = std::min(o.misfit_lo, r.shift), o.misfit_hi = std::max(o.misfit_hi, r.shift);
+    }
+    if (o.positions < kPositions || 2 * o.misfits <= o.positions ||
+        o.misfit_hi - o.misfit_lo <= opt.face_margin_px + 1.0)
+      continue;
+    const int row = static_cast<int>(y);
+    for (int d = -kEdge; d <= kEdge; ++d)
+      if (row + d >= 0 && row + d < rows) occluder[static_cast<std::size_t>(row + d)].hidden = true;
+    occluded_first = std::min(occluded_first, row), occluded_last = std::max(occluded_last, row);
+  }
+}
+
+void PistonTracker::State::HideOccluded(StoredProfile& sp) const {
+  if (occluded_last < 0) return;
+  for (std::size_t k = 0; k < sp.values.size(); ++k) {
+    const auto y = static_cast<std::size_t>(sp.origin + static_cast<double>(k));
+    if (y < occluder.size() && occluder[y].hidden) sp.values[k] = kNaN;
+  }
+}
+
+// The occluder's rows taken out of every frame (those read before they were known too): each
+// frame is then fitted from the piston's visible rows alone (it is rigid, and its profile known
+// from the frames that see it), and a face among the hidden rows is flagged (CheckFaces). The
+// rows are named in a warning, for the user to check.
+void PistonTracker::State::MaskStaticOccluder() {
+  if (occluded_last < 0) return;
+  for (StoredProfile& sp : piston_profiles) HideOccluded(sp);
+  refinement::Reregister(piston_ref, piston_win, piston_profiles, piston_regs, piston_blur,
+                         piston_params);
+  result.warnings.push_back(fmt::format(
+      "{}: rows {} to {} of the tube are hidden whatever the piston's position (a clamp in front "
+      "of it?): the piston is fitted from its visible rows there, and frames with a face behind "
+      "them are flagged",
+      name, occluded_first, occluded_last));
+}
 // Mean |residual| of frame i's rows within 1.5 rows of `face` (reference rows) against the
-// reference at its registration; NaN if it has none there.
+// reference at its registration; NaN if it has none there or some are hidden (outside the image
+// or behind a static occluder: MaskStaticOccluder).
 double PistonTracker::State::FaceResidual(std::size_t i, double face) const {
   const Registration& reg = *piston_regs[i];
   RegistrationParams params = piston_params;
@@ -512,7 +588,8 @@ double PistonTracker::State::FaceResidual(std::size_t i, double face) const {
   int n = 0;
   for (std::size_t k = 0; k < p.values.size(); ++k) {
     const double x = p.origin + static_cast<double>(k) - reg.shift;
-    if (std::abs(x - face) > 1.5 || !std::isfinite(p.values[k])) continue;
+    if (std::abs(x - face) > 1.5) continue;
+    if (!std::isfinite(p.values[k])) return kNaN;
     const double y = p.origin + static_cast<double>(k);
     sum += std::abs(p.values[k] -
                     ModelValue(piston_ref, piston_win.first, piston_win.last, reg, params, y));
@@ -617,6 +694,7 @@ void PistonTracker::Refine() {
   s.piston_blur.assign(s.piston_profiles.size(), 0.0);
   refinement::RepairOutliers(s.piston_ref, s.piston_win, s.piston_profiles, s.piston_regs,
                              s.piston_blur, s.piston_params);
+  s.MaskStaticOccluder();
   s.ChooseModel();
   s.result.exposure = s.FitExposure();
   std::vector<double> ref_samples;
