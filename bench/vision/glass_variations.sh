@@ -38,6 +38,15 @@ cases=(
   # mix of effects
   "fresh_h264_960_seed7|e960|e960|mp4|--glass --ruler --rod --noise 5 --codec h264 --size 960x768 --flicker 0.03 --vignetting 0.2 --seed 7"
   "fresh_autoscale_1280_blur|e1280|eblind|mp4|--glass --rod --noise 4 --codec h264 --size 1280x1024 --exposure 0.5 --blur 1.0 --seed 11"
+  # another clamp (lower, taller), seed and size: made after the static occluder's mask, and it
+  # showed that the mask must be known while the video is read (the first pass was captured by
+  # the clamp's edges); so it is no longer held out
+  "clamp_960_seed5|e960|e960|mp4|--glass --ruler --rod --noise 4 --codec h264 --size 960x768 --clamp --clamp-z-mm 60 --clamp-height-mm 18 --seed 5"
+  # made after the mask was counted while reading, each run once, 1280x1024 with flicker and
+  # another seed: a thin clamp across the piston's path, and one over the bottom face in frame 0
+  # (the faces are found in frame 0: this one exits 2, "no piston found", a known limit)
+  "fresh_clamp_1280_seed9|e1280|e1280|mp4|--glass --rod --noise 5 --codec h264 --size 1280x1024 --flicker 0.03 --clamp --clamp-z-mm 110 --clamp-height-mm 8 --seed 9"
+  "fresh_clamp_at_start_1280|e1280|e1280|mp4|--glass --rod --noise 5 --codec h264 --size 1280x1024 --flicker 0.03 --clamp --clamp-z-mm 150 --clamp-height-mm 8 --seed 9"
 )
 echo "| video | rms_px | max_px | bias_px | rms_h_mm | q_rel_rms | coverage | exit |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
