@@ -10,15 +10,18 @@
 // Update (each frame): the profile over the piston window registered to the reference (shift,
 //   gain, offset; robust), from a constant-velocity prediction, with a wide search where the best
 //   correlation is far below the typical frame's (a sudden start or stop); the base likewise
-//   (shake). Nothing where no shift fits: that frame is not tracked.
+//   (shake). Nothing where no shift fits: that frame is not tracked. Image rows that fit no
+//   piston position (a clamp of the stand in front of the tube: static, while the piston moves)
+//   are found as the window passes them and left out of every frame from then on.
 // Refine (after the last frame): a super-resolved reference (least-squares B-spline, quarter-row
 //   knots) fitted to every frame's rows at their registered positions and every stored profile
 //   registered again, alternately; frames far off a robust quadratic through their neighbours
 //   registered again from it; the registration model and the motion-blur exposure chosen by
 //   the smoothness of the track they give (the piston's motion is smooth); the faces located on
-//   the reference by a blurred-step fit to the rows outside the piston; each frame's faces checked (one hidden behind a clamp is
-//   flagged: h is then carried by the other face and the body, the piston being rigid); the
-//   calibration completed.
+//   the reference by a blurred-step fit to the rows outside the piston; each frame's faces
+//   checked (one behind the clamp's rows, or fitting far worse than usual, is flagged hidden: the
+//   frame is fitted from the visible face and body, the piston being rigid, so h is carried by
+//   the other face); the calibration completed.
 // Result: every frame's piston row (ideal image, bottom face on the axis), its standard error, a
 //   confidence and what was visible, and the scene found.
 #pragma once
