@@ -58,7 +58,8 @@ double Jitter(const Registrations& r, std::size_t stride = 1, double min_speed =
   std::vector<double> d;
   for (std::size_t i = stride; i + stride < r.size(); i += stride)
     if (r[i - stride] && r[i] && r[i + stride] &&
-        std::abs(r[i + stride]->shift - r[i - stride]->shift) >= 2.0 * stride * min_speed)
+        std::abs(r[i + stride]->shift - r[i - stride]->shift) >=
+            2.0 * static_cast<double>(stride) * min_speed)
       d.push_back(std::abs(r[i + stride]->shift - 2 * r[i]->shift + r[i - stride]->shift));
   if (count) *count = static_cast<int>(d.size());
   return d.empty() ? 0.0 : Median(d);
