@@ -118,7 +118,6 @@ void PrintCost(const twin::Scene& s, bool measure) {
                             : std::string("none"));
 }
 
-
 // A study's rows with what each costs (twin::EstimateCost, the scene's own estimate): rows of one
 // material and fill share a settled packing, which only the first of them settles.
 void PrintStudy(const study::Study& s, bool measure) {
@@ -166,8 +165,9 @@ CommandRunner SetupCheck(CLI::App& cmd) {
   auto no_measure = std::make_shared<bool>(false);
   cmd.add_option("files", *files, "experiment, scene or study (.toml) files to validate")
       ->required();
-  cmd.add_flag("--no-measure", *no_measure,
-               "scenes and studies: print the particle-steps only, without measuring the engine's speed");
+  cmd.add_flag(
+      "--no-measure", *no_measure,
+      "scenes and studies: print the particle-steps only, without measuring the engine's speed");
   cmd.footer(
       "Examples:\n"
       "  silotwin check data_samples/reference/experiment.toml\n"

@@ -9,9 +9,9 @@
 #include <fmt/format.h>
 
 #include "silotwin/calibration/flow_window.hpp"
+#include "silotwin/core/curves.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/timeseries.hpp"
-#include "silotwin/core/curves.hpp"
 #include "silotwin/study/sweep.hpp"
 
 namespace silotwin::study {

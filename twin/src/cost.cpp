@@ -93,11 +93,12 @@ std::string MachineIdentity() {
 }
 
 std::string SpeedKey(const Scene& s) {
-  return fmt::format("silotwin engine speed 2; {}; {}; threads {}; rolling {}; wall material {}; springs {}",
-                     BuildIdentity(), MachineIdentity(), s.run.threads,
-                     s.material.rolling_friction > 0 ? "CDT" : "none",
-                     s.material.wall_friction != s.material.friction ? "own" : "the grains'",
-                     s.run.double_springs ? "double" : "float");
+  return fmt::format(
+      "silotwin engine speed 2; {}; {}; threads {}; rolling {}; wall material {}; springs {}",
+      BuildIdentity(), MachineIdentity(), s.run.threads,
+      s.material.rolling_friction > 0 ? "CDT" : "none",
+      s.material.wall_friction != s.material.friction ? "own" : "the grains'",
+      s.run.double_springs ? "double" : "float");
 }
 
 std::filesystem::path SpeedFile(const std::filesystem::path& dir, const std::string& key) {

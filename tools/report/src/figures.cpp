@@ -8,9 +8,9 @@
 
 #include <fmt/format.h>
 
-#include "silotwin/report/plot.hpp"
 #include "silotwin/calibration/fitted_laws.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/report/plot.hpp"
 
 namespace silotwin::report {
 
