@@ -14,6 +14,7 @@ add_library(silotwin_core
   src/experiment.cpp
   src/hdf5.cpp
   src/progress.cpp
+  src/statistics.cpp
   src/timeseries.cpp
   src/toml_reader.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/version.cpp)

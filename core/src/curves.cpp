@@ -5,11 +5,11 @@
 #include <limits>
 #include <utility>
 
+#include "silotwin/core/statistics.hpp"
+
 namespace silotwin {
 
-namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-}
+namespace {}
 
 // ---- cells -------------------------------------------------------------------------------------
 

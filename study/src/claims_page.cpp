@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "json_number.hpp"
 #include "silotwin/report/plot.hpp"
 
 namespace silotwin::study {
@@ -13,7 +14,6 @@ namespace {
 using nlohmann::json;
 using report::Figure;
 
-json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 json ToJson(const Measured& m) { return {{"value", Number(m.value)}, {"error", Number(m.error)}}; }
 
 json ToJson(const RunMeasures& m) {

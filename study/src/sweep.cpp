@@ -11,6 +11,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "json_number.hpp"
 #include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/paths.hpp"
@@ -27,8 +28,6 @@ namespace {
 using nlohmann::json;
 using parallel::WireReader;
 using parallel::WireWriter;
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // The statuses as the summary names them.
 constexpr std::pair<RowStatus, std::string_view> kStatusNames[] = {
@@ -119,9 +118,6 @@ twin::SimulateSummary SimulateRow(const RowJob& job, const std::atomic<bool>* in
 }
 
 // ---- the summary -------------------------------------------------------------------------------
-
-json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-double Number(const json& j) { return j.is_number() ? j.get<double>() : kNaN; }
 
 json ToJson(const RowRecord& r) {
   return {{"name", r.name},

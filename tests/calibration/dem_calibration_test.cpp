@@ -49,7 +49,7 @@ const FittedParameter& Param(const CalibrationResult& r, const std::string& name
   throw std::runtime_error("no parameter " + name);
 }
 
-class TempDir : public ::testing::Test {
+class DemCalibrationFiles : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() /
@@ -170,7 +170,7 @@ TEST(CurveResiduals, RepeatsOfOneLoadAreAveragedOverTheHeightTheyShare) {
   EXPECT_THROW(MakeTarget(mixed, {}), InputError);
 }
 
-TEST_F(TempDir, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
+TEST_F(DemCalibrationFiles, RecoversFrictionAndReportsStiffnessFromForcedRuns) {
   const ToyReplay model = StartModel();
   CalibrationOptions options = Options(model);
   options.cache_file = dir_ / "cache.jsonl";

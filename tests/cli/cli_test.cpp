@@ -85,7 +85,8 @@ TEST(Cli, CheckNamesTheKeyOfEachBadFile) {
     const auto r = RunCli("check " + file.string());
     EXPECT_EQ(r.status, 2) << r.output;
     EXPECT_NE(r.output.find(keys[i]), std::string::npos) << r.output;
-    all += " " + file.string();
+    all += ' ';  // two appends: `" " + path` trips GCC 12's -Wstringop-overflow (a false positive)
+    all += file.string();
   }
   // Several files: each is reported, and the status is 2 if any is bad.
   const auto r = RunCli("check " + kReference + all);

@@ -26,7 +26,7 @@ namespace {
 
 using testing::Glass;
 
-constexpr double kR = testing::kTestRadius, kRho = testing::kTestDensity;
+using testing::kR, testing::kRho;
 
 struct LawVariant {
   RollingModel rolling = RollingModel::kNone;

@@ -17,7 +17,7 @@ namespace {
 using testing::Glass;
 using testing::Sphere;
 
-constexpr double kR = 0.5e-3, kRho = 2500.0;
+using testing::kR, testing::kRho;
 constexpr double kRemoveBelow = -5e-3;
 
 struct Silo {

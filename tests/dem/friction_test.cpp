@@ -14,7 +14,7 @@ namespace {
 using testing::Glass;
 using testing::Sphere;
 
-constexpr double kR = 0.5e-3, kRho = 2500.0, kG = 9.81;
+using testing::kR, testing::kRho, testing::kG;
 
 double Mass() { return kRho * 4.0 / 3.0 * std::numbers::pi * kR * kR * kR; }
 

@@ -32,6 +32,9 @@ inline GrainSpec Sphere(const Vec3& position, const Vec3& velocity, double radiu
 }
 
 constexpr double kTestRadius = 0.5e-3, kTestDensity = 2500.0;
+// The short names the tests use (`using testing::kR, ...`): the test grain's radius and density,
+// and gravity.
+constexpr double kR = kTestRadius, kRho = kTestDensity, kG = 9.81;
 
 // A closed box [0, L]^3 of six planes.
 inline void AddBox(Engine& e, int mat, double L) {

@@ -14,7 +14,7 @@ namespace {
 using testing::Glass;
 using testing::Sphere;
 
-constexpr double kR = 0.5e-3, kRho = 2500.0, kG = 9.81;
+using testing::kR, testing::kRho, testing::kG;
 
 // Runs until a single grain has touched something and left it again.
 void RunThroughOneContact(Engine& e, int max_steps = 400000) {

@@ -29,17 +29,8 @@ namespace fs = std::filesystem;
 
 const char* kChromium = "/usr/bin/chromium";
 
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-int Shell(const std::string& command) {
-  const int status = std::system(command.c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
+using testing::ReadFile;
+using testing::Shell;
 
 // Headless Chromium as the brief prescribes for root in a container; a fresh profile each time.
 std::string Chromium(const fs::path& dir, const std::string& what) {

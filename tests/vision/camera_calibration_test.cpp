@@ -13,6 +13,7 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/vision/camera_calibration.hpp"
+#include "support/cli_runner.hpp"
 #include "vision_fixture.hpp"
 
 namespace silotwin::vision {
@@ -211,14 +212,8 @@ TEST(CameraCalibration, ABoardTheModelCannotFitIsARunError) {
   }
 }
 
-int Shell(const std::string& command) { return WEXITSTATUS(std::system(command.c_str())); }
-
-std::string ReadText(const std::filesystem::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using silotwin::testing::ReadFile;
+using silotwin::testing::Shell;
 
 TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
   const auto dir = testing::ScratchDir("calcam");
@@ -257,8 +252,8 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
   ASSERT_EQ(Shell(fmt::format("{} -q calibrate-camera{} --board 9x6 --square-mm 12 -o {} > {}", bin,
                               images, fragment.string(), (dir / "stdout.txt").string())),
             0);
-  const std::string toml = ReadText(fragment);
-  EXPECT_EQ(ReadText(dir / "stdout.txt"), toml);
+  const std::string toml = ReadFile(fragment);
+  EXPECT_EQ(ReadFile(dir / "stdout.txt"), toml);
   // The pasted keys (and the base row a scale needs): an experiment file with them passes `check`.
   const std::string keys = toml.substr(toml.find("[camera]\n") + 9) + "base_y_px = 490.0\n";
   const auto exp = dir / "experiment.toml";
@@ -275,7 +270,7 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
                               "-o {} > /dev/null",
                               bin, (dir / "sweep.mkv").string(), (dir / "video.toml").string())),
             0);
-  EXPECT_NE(ReadText(dir / "video.toml").find("5 view(s)"), std::string::npos);
+  EXPECT_NE(ReadFile(dir / "video.toml").find("5 view(s)"), std::string::npos);
 
   // Bad input: exit status 2, a message naming the file, nothing written.
   cv::imwrite((dir / "blank.png").string(), cv::Mat(512, 640, CV_8UC1, cv::Scalar(200)));
@@ -289,17 +284,17 @@ TEST(CameraCalibrationCli, WritesTheFragmentThatCheckAccepts) {
     return rc;
   };
   EXPECT_EQ(run_bad(images + " " + (dir / "blank.png").string() + " --square-mm 12"), 2);
-  EXPECT_NE(ReadText(err).find("blank.png"), std::string::npos) << ReadText(err);
+  EXPECT_NE(ReadFile(err).find("blank.png"), std::string::npos) << ReadFile(err);
   EXPECT_EQ(run_bad((dir / "gap.mkv").string() + " --every 1 --square-mm 12"), 2);
-  EXPECT_NE(ReadText(err).find("gap.mkv, frame 2: no checkerboard"), std::string::npos)
-      << ReadText(err);
+  EXPECT_NE(ReadFile(err).find("gap.mkv, frame 2: no checkerboard"), std::string::npos)
+      << ReadFile(err);
   EXPECT_EQ(run_bad((dir / "garbage.png").string() + " --square-mm 12"), 2);
-  EXPECT_NE(ReadText(err).find("garbage.png"), std::string::npos) << ReadText(err);
+  EXPECT_NE(ReadFile(err).find("garbage.png"), std::string::npos) << ReadFile(err);
   EXPECT_EQ(run_bad(images + " --board 8x6 --square-mm 12"), 2);
-  EXPECT_NE(ReadText(err).find("8x6"), std::string::npos) << ReadText(err);
+  EXPECT_NE(ReadFile(err).find("8x6"), std::string::npos) << ReadFile(err);
   EXPECT_EQ(run_bad(images + " --board 9by6 --square-mm 12"), 2);
   EXPECT_EQ(run_bad((dir / "missing.png").string() + " --square-mm 12"), 2);
-  EXPECT_NE(ReadText(err).find("missing.png"), std::string::npos) << ReadText(err);
+  EXPECT_NE(ReadFile(err).find("missing.png"), std::string::npos) << ReadFile(err);
   std::filesystem::remove_all(dir);
 }
 

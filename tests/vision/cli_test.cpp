@@ -10,12 +10,14 @@
 #include <opencv2/videoio.hpp>
 
 #include "silotwin/core/timeseries.hpp"
+#include "support/cli_runner.hpp"
 #include "vision_fixture.hpp"
 
 namespace silotwin::vision {
 namespace {
 
-int Shell(const std::string& command) { return WEXITSTATUS(std::system(command.c_str())); }
+using silotwin::testing::ReadFile;
+using silotwin::testing::Shell;
 
 TEST(VisionCli, RenderThenTrackTwoRepeatsWritesRunsAndTheirAverage) {
   const auto dir = testing::ScratchDir("cli");
@@ -63,12 +65,6 @@ bool FaceDrawnAt(const cv::Mat& bgr, double axis_x, double row) {
       if (p[1] > p[2] + 60 && p[1] > p[0] + 60) return true;
     }
   return false;
-}
-
-std::string ReadText(const std::filesystem::path& file) {
-  std::ostringstream ss;
-  ss << std::ifstream(file).rdbuf();
-  return ss.str();
 }
 
 // --inspect draws frame 0's faces where the piston is; --overlay writes the whole video with each
@@ -133,7 +129,7 @@ TEST(VisionCli, UntrustworthyTrackExitsOneWithTheReasonAndKeepsTheOutputs) {
                               "{}/stderr.txt",
                               bin, d, exp.string(), d, d, d)),
             1);
-  const std::string err = ReadText(dir / "stderr.txt");
+  const std::string err = ReadFile(dir / "stderr.txt");
   EXPECT_NE(err.find("no trustworthy track"), std::string::npos) << err;
   EXPECT_NE(err.find("rising"), std::string::npos) << err;
   ASSERT_TRUE(std::filesystem::exists(dir / "run.csv"));

@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/statistics.hpp"
 #include "silotwin/vision/camera.hpp"
 
 namespace silotwin::vision {
@@ -204,12 +205,6 @@ Fit Start(const std::vector<BoardView>& views, const BoardSpec& board) {
     fit.origin.push_back({p.x, p.y});
   }
   return fit;
-}
-
-double Median(std::vector<double> v) {
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
 }
 
 }  // namespace

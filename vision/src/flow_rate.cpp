@@ -9,20 +9,11 @@
 
 #include "silotwin/core/curves.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/statistics.hpp"
 
 namespace silotwin::vision {
 
 namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-double Median(std::vector<double> v) {
-  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<long>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 // Least-squares polynomial of `degree` in (t - t0) over frames [i - m, i + m] (clipped, NaN
 // skipped); returns the coefficients c[0..degree] or false if too few points.

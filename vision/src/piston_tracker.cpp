@@ -11,6 +11,7 @@
 #include "refinement.hpp"
 #include "scene.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/statistics.hpp"
 #include "silotwin/vision/camera.hpp"
 
 namespace silotwin::vision {
@@ -22,17 +23,9 @@ using refinement::Window;
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
-double Median(std::vector<double> v) {
-  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return kNaN;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
 
 // The strongest edge of the axial profile within `reach` rows of `row`, sub-pixel by the edge
 // centroid; NaN if there is none.

@@ -6,11 +6,11 @@
 
 #include <opencv2/core.hpp>
 
+#include "silotwin/core/statistics.hpp"
+
 namespace silotwin::vision::refinement {
 
-namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-}  // namespace
+namespace {}  // namespace
 
 std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& profiles,
                                           const Registrations& regs,

@@ -13,12 +13,12 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/progress.hpp"
+#include "silotwin/core/statistics.hpp"
 
 namespace silotwin::vision {
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kTrustedRowScatterPx = 0.1;
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }

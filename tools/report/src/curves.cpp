@@ -4,11 +4,11 @@
 #include <cmath>
 #include <limits>
 
+#include "silotwin/core/statistics.hpp"
+
 namespace silotwin::report {
 
-namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-}
+namespace {}
 
 std::optional<double> TimeAtHeight(std::span<const double> t_s, std::span<const double> h_mm,
                                    double h_target_mm) {

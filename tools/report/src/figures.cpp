@@ -10,6 +10,7 @@
 
 #include "silotwin/calibration/fitted_laws.hpp"
 #include "silotwin/core/error.hpp"
+#include "silotwin/core/statistics.hpp"
 #include "silotwin/report/plot.hpp"
 
 namespace silotwin::report {
@@ -17,8 +18,6 @@ namespace silotwin::report {
 using nlohmann::json;
 
 namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 std::vector<double> OnCells(const SharedCurves& c, const ReportRun& r, const std::string& column) {
   return MeansInCells(c.cells, r.run.at("h_mm").values, r.run.at(column).values).mean;
