@@ -13,6 +13,10 @@ option(SILOTWIN_MPI "Spread sweeps and calibrations over MPI ranks (Open MPI)" O
 option(SILOTWIN_TESTS "Build the GoogleTest suite" ON)
 option(SILOTWIN_BENCH "Build the benchmarks in bench/" ON)
 option(SILOTWIN_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only; see scripts/fuzz)" OFF)
+# Unity build: each target's files compiled a batch at a time, so that the headers and the inline
+# code every file repeats (CLI11's validators, GoogleTest, fmt's formatters) are compiled once per
+# batch: a fresh build takes about half the CPU time. Turn it off while editing one file often.
+option(SILOTWIN_UNITY "Unity build (files compiled in batches)" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -22,6 +26,7 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_UNITY_BUILD ${SILOTWIN_UNITY})
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 include(cmake/SilotwinCompile.cmake)
@@ -42,6 +47,9 @@ endif()
 if(SILOTWIN_FUZZ)
   add_subdirectory(tests/fuzz)
 endif()
+# The benchmarks are built on request (`cmake --build build --target benches`, or one by name as
+# bench/README.md shows), not by a plain build: the quick suite and the main job do not run them.
+# `scripts/test --all` (CI) builds them, so they keep compiling.
 if(SILOTWIN_BENCH AND benchmark_FOUND)
-  add_subdirectory(bench)
+  add_subdirectory(bench EXCLUDE_FROM_ALL)
 endif()

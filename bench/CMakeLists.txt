@@ -4,3 +4,6 @@ foreach(module dem twin vision calibration full_size)
     add_subdirectory(${module})
   endif()
 endforeach()
+add_custom_target(benches)
+add_dependencies(benches calibration_bench dem_discharge_bench full_size_liggghts_data
+                 vision_track_benchmark)
