@@ -10,9 +10,14 @@ if(SILOTWIN_WERROR)
   target_compile_options(silotwin_flags INTERFACE -Werror)
 endif()
 
-# -O3 for Release; -march as chosen by SILOTWIN_ARCH (see the top-level CMakeLists).
-set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
-set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG")
+# Release is CMake's own "-O3 -DNDEBUG"; RelWithDebInfo is raised from CMake's -O2 to -O3, so that
+# a profile shows the code that runs. Both stay cache values: a plain set() here would shadow the
+# -DCMAKE_CXX_FLAGS_RELEASE=... of the sanitizer and fuzz builds (scripts/setup, scripts/fuzz), which
+# then silently compiled at -O3. -march as chosen by SILOTWIN_ARCH (see the top-level CMakeLists).
+if(CMAKE_CXX_FLAGS_RELWITHDEBINFO STREQUAL "-O2 -g -DNDEBUG")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG" CACHE STRING
+      "Flags used by the CXX compiler during RELWITHDEBINFO builds." FORCE)
+endif()
 if(SILOTWIN_ARCH)
   target_compile_options(silotwin_flags INTERFACE -march=${SILOTWIN_ARCH})
 endif()

@@ -17,8 +17,15 @@ function(silotwin_add_tests name)
   if(n_labels GREATER 1)
     message(FATAL_ERROR "silotwin_add_tests(${name}): one label per test executable (got ${ARG_LABELS})")
   endif()
+  # A fresh build has no timings for ctest to order the tests by: the long validations get a high
+  # COST, so that `ctest -j` starts them first and the quick tests fill the other cores beside them
+  # instead of leaving the longest one to run alone at the end.
+  set(cost 1)
+  if(ARG_LABELS STREQUAL "long")
+    set(cost 1000)
+  endif()
   gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-                       PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
+                       PROPERTIES LABELS "${ARG_LABELS}" COST ${cost} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 foreach(module core cli parallel dem twin vision calibration report study)
