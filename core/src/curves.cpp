@@ -9,8 +9,6 @@
 
 namespace silotwin {
 
-namespace {}
-
 // ---- cells -------------------------------------------------------------------------------------
 
 HeightCells HeightCells::Covering(double h_min_mm, double h_max_mm, double width_mm) {

@@ -10,8 +10,6 @@
 
 namespace silotwin::vision::refinement {
 
-namespace {}  // namespace
-
 std::optional<CubicSpline> StackReference(const std::vector<StoredProfile>& profiles,
                                           const Registrations& regs,
                                           const CubicSpline& old_reference, Window w,

@@ -8,8 +8,6 @@
 
 namespace silotwin::report {
 
-namespace {}
-
 std::optional<double> TimeAtHeight(std::span<const double> t_s, std::span<const double> h_mm,
                                    double h_target_mm) {
   const std::size_t samples = std::min(t_s.size(), h_mm.size());
