@@ -7,30 +7,14 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/experiment.hpp"
+#include "support/reference_apparatus.hpp"
 
 namespace silotwin {
 namespace {
 
-const std::string kReference = R"(name = "reference"
-[silo]
-diameter_mm = 40.0
-orifice_mm = 15.0
-height_mm = 300.0
-fill_height_mm = 190.0
-[grains]
-diameter_mm = 1.0
-density_kg_m3 = 2500.0
-bulk_density_kg_m3 = 1470.0
-[piston]
-height_mm = 37.0
-diameter_mm = 39.5
-mass_g = 130.0
-overweight_g = 0.0
-[camera]
-fps = 25.0
-mm_per_px = 0.30
-base_y_px = 980.0
-)";
+// The full 190 mm column of the published experiment, with the camera of the bundled sample.
+const std::string kReference = testing::ReferenceApparatusToml(
+    "reference", 0.0, "mm_per_px = 0.30\nbase_y_px = 980.0\n", 190.0);
 
 // The reference text with one line replaced (or removed when `with` is empty).
 std::string Edit(const std::string& line, const std::string& with) {
