@@ -18,7 +18,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "cpu_time.hpp"
+#include "clocks.hpp"
 #include "fill.hpp"
 #include "silo.hpp"
 #include "silotwin/core/atomic_file.hpp"
@@ -31,8 +31,6 @@
 namespace silotwin::twin {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
 
 // How long the kinetic energy takes to decay to the criterion once MinimumSettleTime has passed,
 // as measured (bench/full_size, and the small scenes of tests/twin): after a lattice's fall its

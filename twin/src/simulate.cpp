@@ -7,7 +7,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "cpu_time.hpp"
+#include "clocks.hpp"
 #include "fill.hpp"
 #include "silotwin/core/hdf5.hpp"
 #include "silotwin/core/paths.hpp"

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <string>
 
+#include "clocks.hpp"
 #include "run_state.hpp"
 #include "silo.hpp"
 #include "silotwin/core/error.hpp"
@@ -22,8 +23,6 @@ namespace silotwin::twin {
 inline dem::TallyMode EnergyTally(const SimulateOptions& o) {
   return o.exact_dissipation ? dem::TallyMode::kExact : dem::TallyMode::kBalance;
 }
-
-using Clock = std::chrono::steady_clock;
 
 class Simulation {
  public:

@@ -194,14 +194,14 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
   const int reach = static_cast<int>(std::ceil(0.5 * max_blur / spacing));
   const double origin = begin - (2 + reach) * spacing;
   const int n = static_cast<int>(std::ceil((end - origin) / spacing)) + 3 + reach;
-  const int kBand = 3 + 2 * reach;
-  std::vector<double> A(static_cast<std::size_t>(n) * (kBand + 1), 0.0),
+  const int band = 3 + 2 * reach;
+  std::vector<double> A(static_cast<std::size_t>(n) * (band + 1), 0.0),
       b(static_cast<std::size_t>(n), 0.0);
   auto a = [&](int i, int j) -> double& {  // lower band, j <= i
-    return A[static_cast<std::size_t>(i) * (kBand + 1) + static_cast<std::size_t>(i - j)];
+    return A[static_cast<std::size_t>(i) * (band + 1) + static_cast<std::size_t>(i - j)];
   };
   int used = 0;
-  std::vector<double> row(static_cast<std::size_t>(kBand + 1));
+  std::vector<double> row(static_cast<std::size_t>(band + 1));
   for (std::size_t s = 0; s < x.size(); ++s) {
     if (!std::isfinite(x[s]) || !std::isfinite(v[s]) || x[s] < begin || x[s] > end) continue;
     // the sample's design row: basis weights averaged over its blur box
@@ -224,7 +224,7 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
       Bspline3(u - fk, w, dw);
       for (int i = 0; i < 4; ++i) row[static_cast<std::size_t>(k - 1 + i - first)] = w[i];
     }
-    for (int i = 0; i <= kBand; ++i) {
+    for (int i = 0; i <= band; ++i) {
       const double ri = row[static_cast<std::size_t>(i)];
       if (ri == 0) continue;
       b[static_cast<std::size_t>(first + i)] += ri * v[s];
@@ -243,21 +243,20 @@ CubicSpline FitCubicSpline(const std::vector<double>& x, const std::vector<doubl
   for (int k = 0; k < n; ++k) a(k, k) += 1e-12 * (1.0 + lambda);  // keeps empty ends definite
   // Banded Cholesky L L^T, then the two triangular solves.
   for (int i = 0; i < n; ++i) {
-    for (int j = std::max(0, i - kBand); j <= i; ++j) {
+    for (int j = std::max(0, i - band); j <= i; ++j) {
       double sum = a(i, j);
-      for (int k = std::max(0, i - kBand); k < j; ++k) sum -= a(i, k) * a(j, k);
+      for (int k = std::max(0, i - band); k < j; ++k) sum -= a(i, k) * a(j, k);
       a(i, j) = i == j ? std::sqrt(std::max(sum, 1e-300)) : sum / a(j, j);
     }
   }
   for (int i = 0; i < n; ++i) {
     double sum = b[static_cast<std::size_t>(i)];
-    for (int k = std::max(0, i - kBand); k < i; ++k)
-      sum -= a(i, k) * b[static_cast<std::size_t>(k)];
+    for (int k = std::max(0, i - band); k < i; ++k) sum -= a(i, k) * b[static_cast<std::size_t>(k)];
     b[static_cast<std::size_t>(i)] = sum / a(i, i);
   }
   for (int i = n - 1; i >= 0; --i) {
     double sum = b[static_cast<std::size_t>(i)];
-    for (int k = i + 1; k <= std::min(n - 1, i + kBand); ++k)
+    for (int k = i + 1; k <= std::min(n - 1, i + band); ++k)
       sum -= a(k, i) * b[static_cast<std::size_t>(k)];
     b[static_cast<std::size_t>(i)] = sum / a(i, i);
   }
