@@ -14,6 +14,7 @@
 //                         during a list rebuild, when the old and the new list exist together
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -52,6 +53,7 @@ int main(int argc, char** argv) {
   CLI::App app{"silotwin side of the DEM benchmark against LIGGGHTS"};
   std::string packing;
   int threads = 1, steps = 10000;
+  std::uint64_t balance_interval = 10;
   double orifice_mm = 6.0, mu = 0.5;
   std::string tallies = "none", springs = "float";
   app.add_option("--packing", packing, "x y z r file (metres)")->required();
@@ -63,6 +65,9 @@ int main(int argc, char** argv) {
                  "energy/stress tallies: none, power (first order), exact (per contact) or balance "
                  "(what `silotwin simulate` uses for W_D)")
       ->check(CLI::IsMember({"none", "power", "exact", "balance"}));
+  app.add_option("--balance-interval", balance_interval,
+                 "balance: evaluate it every N steps (`silotwin simulate`: 10; 1 = every step)")
+      ->check(CLI::PositiveNumber);
   app.add_option("--springs", springs, "tangential springs stored in float or double precision")
       ->check(CLI::IsMember({"float", "double"}));
   CLI11_PARSE(app, argc, argv);
@@ -105,6 +110,7 @@ int main(int argc, char** argv) {
     e.enable_tallies(true, tallies == "exact"     ? TallyMode::kExact
                            : tallies == "balance" ? TallyMode::kBalance
                                                   : TallyMode::kPower);
+  e.set_balance_interval(balance_interval);
   const std::size_t n0 = e.size();
   auto below_box = [](const GrainView& g) { return g.position.z < -0.005; };
   const auto start = std::chrono::steady_clock::now();

@@ -211,7 +211,13 @@ void Engine::enable_tallies(bool on, TallyMode mode) {
   // first step only recording.
   const bool kept = on && m.memory_primed && m.primed_mode == mode &&
                     (mode != TallyMode::kExact || m.history.memory.size() == m.neighbour.size());
-  if (!kept) m.memory_primed = false;
+  if (!kept) {
+    m.memory_primed = false;
+    // kBalance's work not yet booked is work done all the same; the balance starts afresh.
+    m.tallies.work_gravity_J += m.pending_work_gravity;
+    m.tallies.work_load_J += m.pending_work_load;
+    m.pending_work_gravity = m.pending_work_load = 0;
+  }
   if (was_exact && !m.exact()) {
     m.history.release_memory();
     for (auto& wall : m.walls) wall.history.release_memory();
@@ -226,6 +232,11 @@ void Engine::reset_tallies() {
       impl_->tallies);
 }
 void Engine::set_stress_region(const StressRegion& region) { impl_->region = region; }
+void Engine::set_balance_interval(std::uint64_t steps) {
+  impl_->balance_interval = std::max<std::uint64_t>(1, steps);
+}
+void Engine::request_balance() { impl_->balance_requested = true; }
+bool Engine::tallies_current() const { return impl_->tallies_current; }
 
 std::size_t Engine::remove_grains_if(const std::function<bool(const GrainView&)>& remove,
                                      const RemovalHook& on_removed) {
@@ -284,7 +295,10 @@ void Engine::step() {
     if (m.balance()) m.book_balance(0, 0, false);
     m.forces_valid = true;
   }
-  // kBalance: the work put in so far and the energy now (the force pass replaces the latter).
+  // kBalance: the work put in and the energy at the last evaluation (the force pass replaces the
+  // latter); between evaluations the plain law runs and the work waits in pending_work_*.
+  m.evaluating = m.evaluation_due();
+  m.balance_requested = false;
   const double work_before = m.tallies.work_gravity_J + m.tallies.work_load_J;
   const double energy_before =
       m.tallies.verlet_kinetic_J + m.tallies.elastic_normal_J + m.tallies.elastic_tangential_J;
@@ -296,10 +310,11 @@ void Engine::step() {
       set_wall_enabled(static_cast<int>(wi), false);
   if (m.list_dirty) m.rebuild(nullptr);
   m.ensure_memory();
-  (m.*m.force_fn)(m.settings.dt_s, true);
+  (m.*(m.evaluating ? m.force_fn : m.force_fn_untallied))(m.settings.dt_s, true);
   m.finish_bodies();
   m.check_watchdogs_after_forces();
-  if (m.balance()) m.book_balance(work_before, energy_before, true);
+  if (m.balance() && m.evaluating) m.book_balance(work_before, energy_before, true);
+  m.tallies_current = m.evaluating;
   m.forces_valid = true;
   if (m.settings.watchdog_every > 0 &&
       m.steps % static_cast<std::uint64_t>(m.settings.watchdog_every) == 0)

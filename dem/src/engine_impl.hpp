@@ -200,6 +200,13 @@ struct Engine::Impl {
   StressRegion region;
   std::vector<std::uint8_t> in_stress_region;  // tallies on: per grain, at the positions now
   Tallies tallies;
+  // kBalance between evaluations (Engine::set_balance_interval): the interval, a request for the
+  // next step, whether the step under way is evaluated and the last one was, and the work not
+  // yet booked into `tallies`.
+  std::uint64_t balance_interval = 1;
+  bool balance_requested = false;
+  bool evaluating = true, tallies_current = true;
+  double pending_work_gravity = 0, pending_work_load = 0;
   // Computed when asked for (contact_counts()), valid until the next step or list change.
   mutable std::vector<std::uint16_t> contact_counts;
   mutable bool counts_valid = false;
@@ -209,7 +216,7 @@ struct Engine::Impl {
   // apply the second half kick of velocity Verlet in the same parallel region.
   using ForceFn = void (Impl::*)(double, bool);
   ForceFn force_fn = nullptr;
-  ForceFn force_fn_setup = nullptr;
+  ForceFn force_fn_untallied = nullptr;  // kBalance, the steps between evaluations
 
   int threads() const {
     if (settings.threads > 0) return settings.threads;
@@ -222,6 +229,11 @@ struct Engine::Impl {
   bool mixed() const { return materials.size() > 1; }
   bool exact() const { return tallies_on && tally_mode == TallyMode::kExact; }
   bool balance() const { return tallies_on && tally_mode == TallyMode::kBalance; }
+  // Whether the next step evaluates the tallies: always, but for kBalance between evaluations.
+  bool evaluation_due() const {
+    return !balance() || balance_requested || !memory_primed ||
+           primed_mode != TallyMode::kBalance || (steps + 1) % balance_interval == 0;
+  }
   bool rolling() const { return settings.rolling == RollingModel::kCdt; }
 
   // ---- forces.cpp ----

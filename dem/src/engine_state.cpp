@@ -88,6 +88,8 @@ EngineState Engine::save_state() const {
     s.body_z_at_rebuild.push_back(b.z_at_rebuild);
   }
   s.tallies = m.tallies;
+  s.pending_work_gravity_J = m.pending_work_gravity, s.pending_work_load_J = m.pending_work_load;
+  s.tallies_current = m.tallies_current;
   s.wall_moved_m = m.wall_moved;
   s.forces_valid = m.forces_valid && has_list;
   // kBalance: its record (kinetic and elastic energy in the tallies) holds while the forces do.
@@ -161,6 +163,8 @@ void Engine::restore_state(const EngineState& s) {
   }
   for (std::size_t b = 0; b < m.bodies.size(); ++b) m.bodies[b].state = s.bodies[b];
   m.tallies = s.tallies;
+  m.pending_work_gravity = s.pending_work_gravity_J, m.pending_work_load = s.pending_work_load_J;
+  m.tallies_current = s.tallies_current;
   m.max_radius = 0;
   for (double r : m.radius) m.max_radius = std::max(m.max_radius, r);
   if (has_list) {

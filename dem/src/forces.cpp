@@ -573,6 +573,8 @@ void Engine::Impl::select_law() {
   const bool single = settings.springs == SpringPrecision::kFloat;
   force_fn = rolling() ? PickTally<law::CdtRolling>(tallies_on, tally_mode, single, mixed())
                        : PickTally<law::NoRolling>(tallies_on, tally_mode, single, mixed());
+  force_fn_untallied = rolling() ? PickTally<law::CdtRolling>(false, tally_mode, single, mixed())
+                                 : PickTally<law::NoRolling>(false, tally_mode, single, mixed());
 }
 
 void Engine::Impl::refresh_constants() {

@@ -42,7 +42,7 @@ double StableStep(const Material& m, double radius_m, double density_kg_m3, doub
 void Engine::Impl::integrate_first() {
   const double dt = settings.dt_s, half = 0.5 * dt;
   const Vec3 g = settings.gravity;
-  const bool tally = tallies_on;
+  const bool tally = tallies_on, mark = tally && evaluating;
   if (tally) in_stress_region.resize(x.size());
   team().run([&](int t) {
     ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
@@ -56,14 +56,14 @@ void Engine::Impl::integrate_first() {
       max_d2 = std::max(max_d2, Norm2(x[i] - x_ref[i]));
       if (tally) work += Dot(g, v[i]) / inv_mass[i];
     }
-    if (tally) mark_stress_region(begin, end);
+    if (mark) mark_stress_region(begin, end);
     s.max_disp2 = max_d2;
     s.work = work * dt;
   });
-  double max_d2 = 0;
+  double max_d2 = 0, work_gravity = 0, work_load = 0;
   for (const auto& s : scratch) {
     max_d2 = std::max(max_d2, s.max_disp2);
-    if (tally) tallies.work_gravity_J += s.work;
+    work_gravity += s.work;
   }
   for (auto& b : bodies) {
     if (b.spec.fixed) continue;
@@ -71,11 +71,16 @@ void Engine::Impl::integrate_first() {
     b.state.velocity_m_s += half * force / b.spec.mass_kg;
     const double dz = dt * b.state.velocity_m_s;
     b.state.z_m += dz;
-    if (tally) {
-      tallies.work_gravity_J += b.spec.mass_kg * g.z * dz;
-      tallies.work_load_J += b.spec.load_N * dz;
-    }
+    work_gravity += b.spec.mass_kg * g.z * dz;
+    work_load += b.spec.load_N * dz;
     wall_moved = std::max(wall_moved, std::abs(b.state.z_m - b.z_at_rebuild));
+  }
+  if (tally) {  // kBalance between evaluations: booked by the next evaluated step
+    pending_work_gravity += work_gravity, pending_work_load += work_load;
+    if (evaluating) {
+      tallies.work_gravity_J += pending_work_gravity, tallies.work_load_J += pending_work_load;
+      pending_work_gravity = pending_work_load = 0;
+    }
   }
   const double max_d = std::sqrt(max_d2);
   if (2 * max_d > settings.skin_m || max_d + wall_moved > settings.skin_m) list_dirty = true;
@@ -98,7 +103,7 @@ void Engine::Impl::second_kick(int t) {
   }
   ThreadScratch& s = scratch[static_cast<std::size_t>(t)];
   s.first_bad = bad;
-  if (balance()) {
+  if (balance() && evaluating) {
     double kinetic = 0;
     for (std::uint32_t i = begin; i < end; ++i) kinetic += verlet_kinetic(i);
     s.kinetic = kinetic;
@@ -123,6 +128,10 @@ double Engine::Impl::verlet_kinetic_of_bodies() const {
 // the kinetic energy comes from the kick). After a set-up pass (no step taken) the energies are
 // only recorded.
 void Engine::Impl::book_balance(double work_before, double energy_before, bool step_taken) {
+  if (!step_taken) {  // a fresh start: the work not yet booked is booked, uncounted, as work
+    tallies.work_gravity_J += pending_work_gravity, tallies.work_load_J += pending_work_load;
+    pending_work_gravity = pending_work_load = 0;
+  }
   double kinetic = verlet_kinetic_of_bodies();
   if (step_taken) {
     for (const auto& s : scratch) kinetic += s.kinetic;

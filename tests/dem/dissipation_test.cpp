@@ -196,10 +196,12 @@ TEST(ExactDissipation, FirstOrderTallyMissesByPercents) {
 
 // ---- the energy-balance tally against the exact one ----
 
-// Dissipation over `steps` steps from now (grains 5 mm below the base removed every 100 steps).
+// Dissipation over `steps` steps from now (grains 5 mm below the base removed every 100 steps),
+// the last step evaluated.
 double Dissipation(Engine& e, int steps) {
   e.reset_tallies();
   for (int k = 0; k < steps; ++k) {
+    if (k + 1 == steps) e.request_balance();
     e.step();
     if ((k + 1) % 100 == 0)
       e.remove_grains_if([](const GrainView& g) { return g.position.z < kRemoveBelow; });
@@ -218,6 +220,7 @@ void ExpectBalanceBooks(Engine& e, int steps) {
   const double e0 = energy();
   double removed = 0;
   for (int k = 0; k < steps; ++k) {
+    if (k + 1 == steps) e.request_balance();  // evaluated every few steps: the last one is
     e.step();
     if ((k + 1) % 100 == 0) {
       const double before = energy();
@@ -284,6 +287,53 @@ TEST(BalanceDissipation, AgreesWithTheExactTallyOnTheAnchorScene) {
               d_balance);
   EXPECT_GT(d_exact, 0);
   EXPECT_NEAR(d_balance, d_exact, 1e-3 * d_exact);
+}
+
+// The balance evaluated every 7 steps (and on request) instead of every step, as `silotwin
+// simulate` runs it (every 10): the steps between run the law without the tally, and the next
+// evaluation books their work. The dissipation telescopes, so at an evaluated step it follows the
+// per-step balance's within the two runs' rounding differences (the kernels are compiled apart,
+// as against the exact tally: bar 1e-3), and the books close as tightly through removals between
+// evaluations (on two threads, the kinetic energy summed per chunk).
+TEST(BalanceDissipation, EvaluatedEveryFewStepsKeepsTheSameBooks) {
+  Silo every = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kBalance);
+  Silo sparse = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kBalance);
+  sparse.engine.set_balance_interval(7);
+  for (Silo* s : {&every, &sparse}) s->engine.step();  // the set-up pass records the balance
+  int current = 0;
+  for (int k = 0; k < 70; ++k) {
+    sparse.engine.step();
+    every.engine.step();
+    current += sparse.engine.tallies_current() ? 1 : 0;
+    EXPECT_EQ(sparse.engine.tallies_current(), sparse.engine.step_count() % 7 == 0) << k;
+  }
+  EXPECT_EQ(current, 10);
+  sparse.engine.request_balance();
+  sparse.engine.step();
+  every.engine.step();
+  EXPECT_TRUE(sparse.engine.tallies_current()) << "on request";
+  const double settle_every = Dissipation(every.engine, 5000);
+  const double settle_sparse = Dissipation(sparse.engine, 5000);
+  for (Silo* s : {&every, &sparse}) s->engine.set_wall_enabled(s->plug, false), s->engine.step();
+  const double discharge_every = Dissipation(every.engine, 6000);
+  const double discharge_sparse = Dissipation(sparse.engine, 6000);
+  std::printf(
+      "forced silo: settling %.9e J (every step) vs %.9e J (every 7), discharge %.9e vs %.9e J\n",
+      settle_every, settle_sparse, discharge_every, discharge_sparse);
+  EXPECT_GT(settle_every, 0);
+  EXPECT_NEAR(settle_sparse, settle_every, 1e-3 * settle_every);
+  EXPECT_NEAR(discharge_sparse, discharge_every, 1e-3 * discharge_every);
+  ExpectBalanceBooks(sparse.engine, 10000);
+
+  Silo threaded = MakeSilo(0.5, 0.1, 0, 2, TallyMode::kBalance);
+  threaded.engine.set_balance_interval(7);
+  threaded.engine.step();
+  Dissipation(threaded.engine, 5000);
+  threaded.engine.set_wall_enabled(threaded.plug, false);
+  threaded.engine.step();
+  Dissipation(threaded.engine, 6000);  // its last step evaluated: the books start there
+  ExpectBalanceBooks(threaded.engine, 10000);
+  EXPECT_LT(threaded.engine.size(), 280u) << "the silo should discharge (grains removed)";
 }
 
 }  // namespace

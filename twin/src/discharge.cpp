@@ -29,6 +29,7 @@ double WorkIn(const dem::Tallies& t) { return t.work_gravity_J + t.work_load_J; 
 }  // namespace
 
 bool Simulation::discharge() {
+  t_.engine.set_balance_interval(kBalanceInterval);
   if (b_.t_open_s == 0) open_orifice();
   engine_bytes_ = static_cast<double>(t_.engine.allocated_bytes()) /
                   static_cast<double>(std::max<std::size_t>(1, t_.engine.size()));
@@ -41,6 +42,10 @@ bool Simulation::discharge() {
     if (interrupted()) return false;
     checkpoint_if_due();
     if (s_.snapshots.interval_s > 0 && t_.engine.time_s() >= b_.next_snapshot_s) snapshot();
+    // A sample after this step reads the energy balance: have the engine evaluate it (the
+    // engine's time after the step is time + dt, rounded as here).
+    if (t_.engine.time_s() + t_.engine.dt_s() - b_.t_open_s + 1e-12 >= b_.next_sample_s)
+      t_.engine.request_balance();
     step();
     accumulate_pressures();
     if (t_.engine.step_count() % scan_every == 0) {
@@ -160,10 +165,13 @@ void Simulation::remove_fallen() {
 void Simulation::accumulate_pressures() {
   const dem::Tallies& tal = t_.engine.tallies();
   b_.p_bottom_sum += -t_.engine.wall_force(t_.base).z / area_;
-  if (o_.energy_balance)  // the stress sum is a tally
+  b_.avg_steps += 1;
+  // The stress sum is a tally, of the steps that evaluate it (kBalanceInterval).
+  if (o_.energy_balance && t_.engine.tallies_current()) {
     b_.p_mean_sum +=
         (tal.stress_sum[0] + tal.stress_sum[4] + tal.stress_sum[8]) / (3 * area_ * b_.column_h_m);
-  b_.avg_steps += 1;
+    b_.mean_steps += 1;
+  }
 }
 
 void Simulation::sample() {
@@ -182,7 +190,7 @@ void Simulation::sample() {
   smp.piston_v_mm_s = piston ? 1e3 * body.velocity_m_s : std::nan("");
   if (b_.avg_steps == 0) accumulate_pressures();  // the first sample: this step's values
   smp.P_bottom_Pa = b_.p_bottom_sum / b_.avg_steps;
-  smp.P_mean_Pa = b_.p_mean_sum / b_.avg_steps;
+  smp.P_mean_Pa = b_.mean_steps > 0 ? b_.p_mean_sum / b_.mean_steps : 0.0;
   const double span = t - b_.last_sample_t;
   const double dissipated = tal.total_dissipated_J(), work = WorkIn(tal);
   smp.W_D_W = span > 0 ? (dissipated - b_.last_dissipated) / span : 0.0;
@@ -193,7 +201,7 @@ void Simulation::sample() {
   b_.last_sample_t = t;
   b_.last_dissipated = dissipated;
   b_.last_work = work;
-  b_.p_bottom_sum = b_.p_mean_sum = b_.avg_steps = 0;
+  b_.p_bottom_sum = b_.p_mean_sum = b_.avg_steps = b_.mean_steps = 0;
   // The column for the next interval's mean pressure.
   b_.column_h_m = std::max(h, s_.parcel_diameter_m());
   set_stress_region();

@@ -26,6 +26,7 @@ struct Bookkeeping {
   double removed_ke = 0;
   double last_sample_t = 0, last_dissipated = 0, last_work = 0;
   double p_bottom_sum = 0, p_mean_sum = 0, avg_steps = 0;
+  double mean_steps = 0;       // of avg_steps, those whose stress sum was evaluated (P_mean)
   double column_h_m = 0;       // current h, the stress region's height
   double last_crossing_s = 0;  // since the opening
   double piston_still_since_s = -1;
@@ -60,6 +61,7 @@ void VisitBookkeeping(B& b, Visit&& visit) {
   visit("p_bottom_sum", b.p_bottom_sum);
   visit("p_mean_sum", b.p_mean_sum);
   visit("avg_steps", b.avg_steps);
+  visit("mean_steps", b.mean_steps);
   visit("column_h_m", b.column_h_m);
   visit("last_crossing_s", b.last_crossing_s);
   visit("piston_still_since_s", b.piston_still_since_s);

@@ -148,6 +148,9 @@ void WriteEngineState(const h5::Group& g, const dem::EngineState& s) {
           tg.write(name, std::vector<double>(value.begin(), value.end()));
       },
       s.tallies);
+  g.set_attr("pending_work_gravity_J", s.pending_work_gravity_J);
+  g.set_attr("pending_work_load_J", s.pending_work_load_J);
+  g.set_attr("tallies_current", s.tallies_current ? 1.0 : 0.0);
   g.set_attr("wall_moved_m", s.wall_moved_m);
   g.set_attr("forces_valid", s.forces_valid ? 1.0 : 0.0);
 }
@@ -215,6 +218,10 @@ dem::EngineState ReadEngineState(const h5::Group& g) {
         }
       },
       s.tallies);
+  // States written before the balance could skip steps lack these: it then booked every step.
+  s.pending_work_gravity_J = g.double_attr("pending_work_gravity_J").value_or(0.0);
+  s.pending_work_load_J = g.double_attr("pending_work_load_J").value_or(0.0);
+  s.tallies_current = g.double_attr("tallies_current").value_or(1.0) != 0;
   s.wall_moved_m = attr(g, "wall_moved_m");
   s.forces_valid = attr(g, "forces_valid") != 0;
   return s;

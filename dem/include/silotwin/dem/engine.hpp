@@ -52,10 +52,11 @@ enum class RollingModel { kNone, kCdt };
 //    step (16 bytes per listed pair, single precision; 28 with rolling resistance); the rest of
 //    the previous force follows from the positions, velocities and springs. Each contact's
 //    dissipation by mechanism; the validation of kBalance (it costs ~1.4x the CPU time of a step).
-//  kBalance: the dissipation from that balance itself, each step: the work of gravity and of the
-//    loads less the change of the velocity-Verlet kinetic energy and of the elastic energy
-//    (dissipated_balance_J, no split by mechanism). Equals kExact's total to the trapezoid
-//    error (tested within 0.1 %), at the cost of the elastic energies and the stress sum only.
+//  kBalance: the dissipation from that balance itself, at each evaluation (every step, or every
+//    few: Engine::set_balance_interval): the work of gravity and of the loads less the change of
+//    the velocity-Verlet kinetic energy and of the elastic energy (dissipated_balance_J, no split
+//    by mechanism). Equals kExact's total to the trapezoid error (tested within 0.1 %), at the
+//    cost of the elastic energies and the stress sum on the evaluated steps only.
 //    Grains removed carry their kinetic energy and their contacts' elastic energy out of the
 //    balance; a change that invalidates the forces (insertion, a wall switched, a velocity set, a
 //    restore without forces) starts it afresh, uncounted.
@@ -278,6 +279,10 @@ struct EngineState {
   std::vector<BodyState> bodies;
   std::vector<double> body_z_at_rebuild;
   Tallies tallies;
+  // kBalance: the work of gravity and of the loads since the last evaluation (not yet in
+  // `tallies`), and whether the last step was evaluated (Engine::set_balance_interval).
+  double pending_work_gravity_J = 0, pending_work_load_J = 0;
+  bool tallies_current = true;
   double wall_moved_m = 0;
   bool forces_valid = false;
 };
@@ -312,6 +317,15 @@ class Engine {
   void enable_tallies(bool on, TallyMode mode = TallyMode::kPower);
   void reset_tallies();  // zeroes the energies dissipated and the works (not the state parts)
   void set_stress_region(const StressRegion& region);
+  // kBalance: the energies (kinetic, elastic), the stress sum and the balance's dissipation are
+  // evaluated every `steps` steps (1, the default: every step), on the step after
+  // request_balance() and on the tally's first step; the steps between run the law without the
+  // tally and only add up the work of gravity and the loads, which the next evaluation books.
+  // The dissipation telescopes, so an evaluated step's tallies do not depend on the interval
+  // (beyond rounding); between evaluations the tallies are those of the last evaluated step.
+  void set_balance_interval(std::uint64_t steps);
+  void request_balance();
+  bool tallies_current() const;  // the last step evaluated the tallies (always, but for kBalance)
 
   // ---- removal (stable compaction; others keep their contact histories) ----
   std::size_t remove_grains_if(const std::function<bool(const GrainView&)>& remove,
