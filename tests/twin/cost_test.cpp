@@ -25,7 +25,8 @@ class CostTest : public SimulateTest {
 };
 
 // The reference at full size: N0 = 268,128 grains drain at Beverloo's Q = 4.007e4 /s (C = 0.58,
-// k = 1.9, n = 1.123e9 /m^3, D = 15 mm) in T = N0 / Q = 6.69 s: sum N dt / dt = N0 T / 2 / 2e-6.
+// k = 1.9, n = 1.123e9 /m^3, D = 15 mm) in T = N0 / Q = 6.69 s: sum N dt / dt = N0 T / 2 / dt, at
+// the scene's step, the stable limit 0.2 T_Rayleigh = 3.24e-6 s (docs/engine.md).
 TEST_F(CostTest, TheReferenceDrainsAsBeverlooSays) {
   const Scene s = LoadScene(std::filesystem::path(SILOTWIN_SOURCE_DIR) /
                             "data_samples/scenes/reference_full.toml");
@@ -34,8 +35,9 @@ TEST_F(CostTest, TheReferenceDrainsAsBeverlooSays) {
   EXPECT_NEAR(q, 4.007e4, 5);
   EXPECT_EQ(c.parcels, 268128);
   EXPECT_NEAR(c.discharge.simulated_s, t + s.run.stall_s, 1e-9);
-  EXPECT_NEAR(c.discharge.particle_steps, 0.5 * n0 * t / 2e-6, 1e-6 * c.discharge.particle_steps);
-  EXPECT_NEAR(c.piston.particle_steps, n0 * 0.02 / 2e-6, 1);
+  EXPECT_NEAR(c.dt_s, 3.24e-6, 0.01e-6);
+  EXPECT_NEAR(c.discharge.particle_steps, 0.5 * n0 * t / c.dt_s, 1e-6 * c.discharge.particle_steps);
+  EXPECT_NEAR(c.piston.particle_steps, n0 * 0.02 / c.dt_s, 1);
   EXPECT_FALSE(c.speed);
   EXPECT_TRUE(std::isnan(c.wall_s()));
 }

@@ -14,6 +14,7 @@
 #include <thread>
 #include <tuple>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -24,6 +25,7 @@
 #include "silotwin/core/atomic_file.hpp"
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/paths.hpp"
+#include "silotwin/core/statistics.hpp"
 #include "silotwin/core/toml_reader.hpp"
 #include "silotwin/dem/packing.hpp"
 #include "silotwin/twin/simulate.hpp"
@@ -228,10 +230,22 @@ EngineSpeed MeasureEngineSpeed(const Scene& scene, const std::filesystem::path& 
   t.engine.run(10);  // the first steps build the neighbour list and the contacts
   EngineSpeed sp;
   sp.load_average = LoadAverage();
-  std::tie(sp.plain_per_s, sp.plain_per_cpu_s) = Rates(t.engine, kCalibrationSteps);
-  t.engine.enable_tallies(true, dem::TallyMode::kBalance);  // silotwin simulate's W_D
-  t.engine.run(2);
-  std::tie(sp.tallied_per_s, sp.tallied_per_cpu_s) = Rates(t.engine, kCalibrationSteps);
+  // Plain and tallied passes alternate and each rate is the median of its rounds: with one pass
+  // of each in turn, a change of the machine's load between them went into their ratio (the
+  // tally once cost 24 % here, where bench/dem measures 9 %).
+  std::array<std::vector<double>, 4> rates;  // plain, plain per CPU-s, tallied, tallied per CPU-s
+  t.engine.set_balance_interval(kBalanceInterval);  // as silotwin simulate evaluates it
+  for (int round = 0; round < kCalibrationRounds; ++round) {
+    for (const bool tallied : {false, true}) {
+      t.engine.enable_tallies(tallied, dem::TallyMode::kBalance);  // silotwin simulate's W_D
+      t.engine.run(2);  // the tally's first step only records
+      const auto [wall, cpu] = Rates(t.engine, kCalibrationSteps);
+      rates[tallied ? 2 : 0].push_back(wall);
+      rates[tallied ? 3 : 1].push_back(cpu);
+    }
+  }
+  sp.plain_per_s = Median(rates[0]), sp.plain_per_cpu_s = Median(rates[1]);
+  sp.tallied_per_s = Median(rates[2]), sp.tallied_per_cpu_s = Median(rates[3]);
   sp.threads = scene.run.threads;
   sp.parcels = t.engine.size();
   sp.key = key;

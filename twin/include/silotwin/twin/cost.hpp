@@ -12,10 +12,11 @@
 //              discharge's Q rises above Beverloo's (docs/physics.md), so for it this is an upper
 //              bound; an orifice Beverloo gives no flow through runs to duration_s.
 // Speed: particle-steps per second of this build on this machine at the scene's threads, without
-// tallies (settling, the piston, a replay without the energy balance) and with the exact energy
-// tally (a discharge with it, silotwin simulate's default), measured on a deposited column of
-// kCalibrationParcels of the scene's own parcels, walls and contact law over kCalibrationSteps
-// steps each (a few seconds), and cached in CostOptions::cache_dir, one file per key: the build
+// tallies (settling, the piston, a replay without the energy balance) and with the energy
+// balance's tally (a discharge with it, silotwin simulate's default), measured on a deposited
+// column of kCalibrationParcels of the scene's own parcels, walls and contact law, the two
+// alternating over kCalibrationRounds rounds of kCalibrationSteps steps each (medians; a few
+// seconds), and cached in CostOptions::cache_dir, one file per key: the build
 // (a hash of the running executable), the machine (host name, CPU model, logical CPUs), the
 // thread count and the contact law's variant (rolling resistance, a second material for the
 // walls). Another build, machine, thread count or variant measures afresh. On a shared machine
@@ -34,6 +35,7 @@ namespace silotwin::twin {
 
 inline constexpr std::size_t kCalibrationParcels = 20000;
 inline constexpr int kCalibrationSteps = 150;
+inline constexpr int kCalibrationRounds = 5;
 
 // $SILOTWIN_CACHE_DIR, else $XDG_CACHE_HOME/silotwin, else $HOME/.cache/silotwin, else a
 // silotwin folder in the system's temporary directory.
