@@ -94,11 +94,12 @@ std::string MachineIdentity() {
 
 std::string SpeedKey(const Scene& s) {
   return fmt::format(
-      "silotwin engine speed 2; {}; {}; threads {}; rolling {}; wall material {}; springs {}",
+      "silotwin engine speed 3; {}; {}; threads {}; rolling {}; wall material {}; springs {}; "
+      "balance every {}",
       BuildIdentity(), MachineIdentity(), s.run.threads,
       s.material.rolling_friction > 0 ? "CDT" : "none",
       s.material.wall_friction != s.material.friction ? "own" : "the grains'",
-      s.run.double_springs ? "double" : "float");
+      s.run.double_springs ? "double" : "float", s.run.balance_every);
 }
 
 std::filesystem::path SpeedFile(const std::filesystem::path& dir, const std::string& key) {
@@ -234,7 +235,7 @@ EngineSpeed MeasureEngineSpeed(const Scene& scene, const std::filesystem::path& 
   // of each in turn, a change of the machine's load between them went into their ratio (the
   // tally once cost 24 % here, where bench/dem measures 9 %).
   std::array<std::vector<double>, 4> rates;  // plain, plain per CPU-s, tallied, tallied per CPU-s
-  t.engine.set_balance_interval(kBalanceInterval);  // as silotwin simulate evaluates it
+  t.engine.set_balance_interval(scene.run.balance_every);  // as silotwin simulate will
   for (int round = 0; round < kCalibrationRounds; ++round) {
     for (const bool tallied : {false, true}) {
       t.engine.enable_tallies(tallied, dem::TallyMode::kBalance);  // silotwin simulate's W_D

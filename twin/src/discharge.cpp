@@ -29,7 +29,7 @@ double WorkIn(const dem::Tallies& t) { return t.work_gravity_J + t.work_load_J; 
 }  // namespace
 
 bool Simulation::discharge() {
-  t_.engine.set_balance_interval(kBalanceInterval);
+  t_.engine.set_balance_interval(s_.run.balance_every);
   if (b_.t_open_s == 0) open_orifice();
   engine_bytes_ = static_cast<double>(t_.engine.allocated_bytes()) /
                   static_cast<double>(std::max<std::size_t>(1, t_.engine.size()));
@@ -166,7 +166,7 @@ void Simulation::accumulate_pressures() {
   const dem::Tallies& tal = t_.engine.tallies();
   b_.p_bottom_sum += -t_.engine.wall_force(t_.base).z / area_;
   b_.avg_steps += 1;
-  // The stress sum is a tally, of the steps that evaluate it (kBalanceInterval).
+  // The stress sum is a tally, of the steps that evaluate it ([run] balance_every).
   if (o_.energy_balance && t_.engine.tallies_current()) {
     b_.p_mean_sum +=
         (tal.stress_sum[0] + tal.stress_sum[4] + tal.stress_sum[8]) / (3 * area_ * b_.column_h_m);

@@ -149,6 +149,8 @@ RunSettings ReadRun(const TomlSection& root, bool piston_present) {
     r.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   r.double_springs =
       t.choice("spring_precision", {"float", "double"}, std::string("float")) == "double";
+  r.balance_every =
+      static_cast<std::uint64_t>(t.optional_integer("balance_every", 1, 1000000).value_or(1));
   return r;
 }
 

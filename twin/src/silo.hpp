@@ -3,20 +3,12 @@
 // (so that a saved state restores onto it), and the observables read from the grains.
 #pragma once
 
-#include <cstdint>
-
 #include "silotwin/dem/engine.hpp"
 #include "silotwin/twin/scene.hpp"
 
 namespace silotwin::twin {
 
 inline constexpr double kG = kStandardGravity_m_s2;
-
-// The energy balance is evaluated every kBalanceInterval steps and at every sample
-// (dem::Engine::set_balance_interval): W_D and E_el at a sample do not depend on it, the mean
-// pressure averages the stress sum over these steps (300 per 0.01 s sample at the stable step,
-// against contacts that last tens of steps), and the tally costs a tenth of what it did.
-inline constexpr std::uint64_t kBalanceInterval = 10;
 
 dem::Material GrainMaterial(const Scene& s);
 double MaxRadius(const Scene& s);  // of the parcels, with the size spread

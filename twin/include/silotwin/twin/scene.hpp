@@ -16,7 +16,7 @@
 //                settle_max_s, packing (an "x y z r" file, instead of a method), packing_unit
 //   [piston]     present, overweight_g (else the experiment's), settle_s
 //   [run]        until = "empty" | "piston_landed" | "time", duration_s, stall_s, threads,
-//                spring_precision = "float" | "double"
+//                spring_precision = "float" | "double", balance_every (steps, >= 1)
 //   [output]     interval_s, Q_window_s, checkpoint_min (0 = none; default: every 5 min for a
 //                run projected past 10 min)
 //   [snapshots]  interval_s (0 = none), during_fill
@@ -89,6 +89,12 @@ struct RunSettings {
   double stall_s = 0.05;  // empty: no grain crossed for this long; landed: piston still this long
   int threads = 1;        // the file's 0 (all available) is resolved to the machine's count
   bool double_springs = false;  // spring_precision = "double": the engine's springs in double
+  // The energy balance evaluated every this many steps and at every sample
+  // (dem::Engine::set_balance_interval): W_D and E_el at a sample do not depend on it; the mean
+  // pressure averages the stress over the evaluated steps. 10 makes the balance nearly free at 2
+  // threads (bench/README.md, full size); 1, the default, keeps the realisations of every run
+  // before it bit-identical.
+  std::uint64_t balance_every = 1;
 };
 
 struct OutputSettings {
