@@ -234,6 +234,22 @@ void ExpectBalanceBooks(Engine& e, int steps) {
   EXPECT_EQ(t.dissipated_normal_J + t.dissipated_sliding_J, 0) << "no split by mechanism";
 }
 
+// Two runs of the forced silo on the same motion, `reference` and `other`, settled 5,000 steps and
+// discharged 6,000 steps after the plug is pulled; each phase's dissipations must agree within
+// the bar the comparisons below defend (1e-3).
+void ExpectSameDissipation(Silo& reference, Silo& other, const char* names) {
+  const double settle_ref = Dissipation(reference.engine, 5000);
+  const double settle_other = Dissipation(other.engine, 5000);
+  for (Silo* s : {&reference, &other}) s->engine.set_wall_enabled(s->plug, false), s->engine.step();
+  const double discharge_ref = Dissipation(reference.engine, 6000);
+  const double discharge_other = Dissipation(other.engine, 6000);
+  std::printf("forced silo (%s): settling %.9e vs %.9e J, discharge %.9e vs %.9e J\n", names,
+              settle_ref, settle_other, discharge_ref, discharge_other);
+  EXPECT_GT(settle_ref, 0);
+  EXPECT_NEAR(settle_other, settle_ref, 1e-3 * settle_ref);
+  EXPECT_NEAR(discharge_other, discharge_ref, 1e-3 * discharge_ref);
+}
+
 // The forced silo (piston, 5 g and 0.05 N) settling and starting to discharge: the two tallies on
 // the same motion agree within the exact tally's closure, ~1e-4 (bar: the 0.1 %). The two
 // runs differ by rounding only (each variant of the law is compiled on its own), which a chaotic
@@ -243,17 +259,7 @@ TEST(BalanceDissipation, AgreesWithTheExactTallyOnAForcedSilo) {
   Silo exact = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kExact);
   Silo balance = MakeSilo(0.5, 0.1, 0, 1, TallyMode::kBalance);
   for (Silo* s : {&exact, &balance}) s->engine.step();
-  const double settle_exact = Dissipation(exact.engine, 5000);
-  const double settle_balance = Dissipation(balance.engine, 5000);
-  for (Silo* s : {&exact, &balance}) s->engine.set_wall_enabled(s->plug, false), s->engine.step();
-  const double discharge_exact = Dissipation(exact.engine, 6000);
-  const double discharge_balance = Dissipation(balance.engine, 6000);
-  std::printf(
-      "forced silo: settling %.6e J (exact) vs %.6e J (balance), discharge %.6e vs %.6e J\n",
-      settle_exact, settle_balance, discharge_exact, discharge_balance);
-  EXPECT_GT(settle_exact, 0);
-  EXPECT_NEAR(settle_balance, settle_exact, 1e-3 * settle_exact);
-  EXPECT_NEAR(discharge_balance, discharge_exact, 1e-3 * discharge_exact);
+  ExpectSameDissipation(exact, balance, "exact vs balance");
   ExpectBalanceBooks(balance.engine, 10000);
   EXPECT_LT(balance.engine.size(), 280u) << "the silo should discharge (grains removed)";
 }
@@ -312,17 +318,7 @@ TEST(BalanceDissipation, EvaluatedEveryFewStepsKeepsTheSameBooks) {
   sparse.engine.step();
   every.engine.step();
   EXPECT_TRUE(sparse.engine.tallies_current()) << "on request";
-  const double settle_every = Dissipation(every.engine, 5000);
-  const double settle_sparse = Dissipation(sparse.engine, 5000);
-  for (Silo* s : {&every, &sparse}) s->engine.set_wall_enabled(s->plug, false), s->engine.step();
-  const double discharge_every = Dissipation(every.engine, 6000);
-  const double discharge_sparse = Dissipation(sparse.engine, 6000);
-  std::printf(
-      "forced silo: settling %.9e J (every step) vs %.9e J (every 7), discharge %.9e vs %.9e J\n",
-      settle_every, settle_sparse, discharge_every, discharge_sparse);
-  EXPECT_GT(settle_every, 0);
-  EXPECT_NEAR(settle_sparse, settle_every, 1e-3 * settle_every);
-  EXPECT_NEAR(discharge_sparse, discharge_every, 1e-3 * discharge_every);
+  ExpectSameDissipation(every, sparse, "balance every step vs every 7");
   ExpectBalanceBooks(sparse.engine, 10000);
 
   Silo threaded = MakeSilo(0.5, 0.1, 0, 2, TallyMode::kBalance);
