@@ -20,12 +20,16 @@ function(silotwin_add_tests name)
   # A fresh build has no timings for ctest to order the tests by: the long validations get a high
   # COST, so that `ctest -j` starts them first and the quick tests fill the other cores beside them
   # instead of leaving the longest one to run alone at the end.
-  set(cost 1)
+  set(properties COST 1)
   if(ARG_LABELS STREQUAL "long")
-    set(cost 1000)
+    set(properties COST 1000)
+  endif()
+  # An empty LABELS "" would vanish from the list and make the next word, COST, the label.
+  if(ARG_LABELS)
+    list(APPEND properties LABELS ${ARG_LABELS})
   endif()
   gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-                       PROPERTIES LABELS "${ARG_LABELS}" COST ${cost} DISCOVERY_TIMEOUT 60)
+                       PROPERTIES ${properties} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 foreach(module core cli parallel dem twin vision calibration report study)
