@@ -214,9 +214,7 @@ void Engine::enable_tallies(bool on, TallyMode mode) {
   if (!kept) {
     m.memory_primed = false;
     // kBalance's work not yet booked is work done all the same; the balance starts afresh.
-    m.tallies.work_gravity_J += m.pending_work_gravity;
-    m.tallies.work_load_J += m.pending_work_load;
-    m.pending_work_gravity = m.pending_work_load = 0;
+    m.book_pending_work();
   }
   if (was_exact && !m.exact()) {
     m.history.release_memory();

@@ -207,6 +207,10 @@ struct Engine::Impl {
   bool balance_requested = false;
   bool evaluating = true, tallies_current = true;
   double pending_work_gravity = 0, pending_work_load = 0;
+  void book_pending_work() {  // the work waiting for an evaluation, into the tallies
+    tallies.work_gravity_J += pending_work_gravity, tallies.work_load_J += pending_work_load;
+    pending_work_gravity = pending_work_load = 0;
+  }
   // Computed when asked for (contact_counts()), valid until the next step or list change.
   mutable std::vector<std::uint16_t> contact_counts;
   mutable bool counts_valid = false;

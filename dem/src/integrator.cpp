@@ -77,10 +77,7 @@ void Engine::Impl::integrate_first() {
   }
   if (tally) {  // kBalance between evaluations: booked by the next evaluated step
     pending_work_gravity += work_gravity, pending_work_load += work_load;
-    if (evaluating) {
-      tallies.work_gravity_J += pending_work_gravity, tallies.work_load_J += pending_work_load;
-      pending_work_gravity = pending_work_load = 0;
-    }
+    if (evaluating) book_pending_work();
   }
   const double max_d = std::sqrt(max_d2);
   if (2 * max_d > settings.skin_m || max_d + wall_moved > settings.skin_m) list_dirty = true;
@@ -129,8 +126,7 @@ double Engine::Impl::verlet_kinetic_of_bodies() const {
 // only recorded.
 void Engine::Impl::book_balance(double work_before, double energy_before, bool step_taken) {
   if (!step_taken) {  // a fresh start: the work not yet booked is booked, uncounted, as work
-    tallies.work_gravity_J += pending_work_gravity, tallies.work_load_J += pending_work_load;
-    pending_work_gravity = pending_work_load = 0;
+    book_pending_work();
   }
   double kinetic = verlet_kinetic_of_bodies();
   if (step_taken) {
