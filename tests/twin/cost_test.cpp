@@ -7,6 +7,8 @@
 #include <fstream>
 #include <string>
 
+#include <fmt/format.h>
+
 #include "silotwin/core/toml_reader.hpp"
 #include "silotwin/twin/cost.hpp"
 #include "simulate_fixture.hpp"
@@ -69,6 +71,17 @@ TEST_F(CostTest, ForecastsTheParticleStepsOfARun) {
   EXPECT_LT(EstimateCost(deposited, Options(false)).settle.simulated_s, c.settle.simulated_s / 2);
 }
 
+// The calibration column's size: the scene's, to two significant digits (so that the rows of a
+// sweep that differ by a few parcels share one measurement), all of a small scene's.
+TEST(CalibrationParcels, AreTheScenesToTwoSignificantDigits) {
+  EXPECT_EQ(CalibrationParcels(268128), 270000);
+  EXPECT_EQ(CalibrationParcels(47427), 47000);
+  EXPECT_EQ(CalibrationParcels(20000), 20000);
+  EXPECT_EQ(CalibrationParcels(155), 160);
+  EXPECT_EQ(CalibrationParcels(99), 99);
+  EXPECT_EQ(CalibrationParcels(0), 1);
+}
+
 TEST_F(CostTest, TheMeasuredSpeedIsCachedPerThreadsAndLawAndRefusedWhenAltered) {
   SceneOptions o;
   o.fill_mm = 6;
@@ -80,6 +93,9 @@ TEST_F(CostTest, TheMeasuredSpeedIsCachedPerThreadsAndLawAndRefusedWhenAltered) 
   ASSERT_TRUE(std::filesystem::exists(first.cache_file));
   EXPECT_NE(first.key.find("executable"), std::string::npos);  // keyed by the build
   EXPECT_NE(first.key.find("threads 1"), std::string::npos);
+  // Measured on a column of the scene's own size (the rate depends on it through the caches).
+  EXPECT_EQ(static_cast<long long>(first.parcels), CalibrationParcels(scene.parcel_count()));
+  EXPECT_NE(first.key.find(fmt::format("{} parcels", first.parcels)), std::string::npos);
   const EngineSpeed again = MeasureEngineSpeed(scene, dir_ / "cost_cache");
   EXPECT_TRUE(again.from_cache);
   EXPECT_EQ(again.plain_per_s, first.plain_per_s);

@@ -94,9 +94,9 @@ std::string MachineIdentity() {
 
 std::string SpeedKey(const Scene& s) {
   return fmt::format(
-      "silotwin engine speed 3; {}; {}; threads {}; rolling {}; wall material {}; springs {}; "
-      "balance every {}",
-      BuildIdentity(), MachineIdentity(), s.run.threads,
+      "silotwin engine speed 4; {}; {}; {} parcels; threads {}; rolling {}; wall material {}; "
+      "springs {}; balance every {}",
+      BuildIdentity(), MachineIdentity(), CalibrationParcels(s.parcel_count()), s.run.threads,
       s.material.rolling_friction > 0 ? "CDT" : "none",
       s.material.wall_friction != s.material.friction ? "own" : "the grains'",
       s.run.double_springs ? "double" : "float", s.run.balance_every);
@@ -172,14 +172,14 @@ std::pair<double, double> Rates(dem::Engine& e, int steps) {
   return {wall > 0 ? work / wall : huge, cpu > 0 ? work / cpu : huge};
 }
 
-// The calibration column: the scene's walls, material and threads, kCalibrationParcels of its
-// parcels deposited behind the plug (or all of them, if fewer).
+// The calibration column: the scene's walls, material and threads, CalibrationParcels of its
+// parcels deposited behind the plug.
 Scene CalibrationScene(const Scene& scene) {
   Scene cal = scene;
   cal.fill.packing.reset();
   cal.fill.height_mm.reset();
   cal.fill.method = FillMethod::kDeposition;
-  const auto parcels = std::min<long long>(scene.parcel_count(), kCalibrationParcels);
+  const long long parcels = CalibrationParcels(scene.parcel_count());
   cal.fill.grains = std::llround(static_cast<double>(parcels) * scene.grains_per_parcel());
   return cal;
 }
@@ -211,6 +211,13 @@ Drain ProjectDrain(const Scene& s, double parcels, double q_parcels) {
 
 }  // namespace
 
+long long CalibrationParcels(long long parcels) {
+  if (parcels < 100) return std::max(1LL, parcels);
+  long long unit = 1;
+  while (parcels / unit >= 100) unit *= 10;
+  return (parcels + unit / 2) / unit * unit;
+}
+
 std::filesystem::path DefaultCostCacheDir() {
   if (const char* dir = std::getenv("SILOTWIN_CACHE_DIR"); dir && *dir) return dir;
   if (const char* xdg = std::getenv("XDG_CACHE_HOME"); xdg && *xdg)
@@ -236,11 +243,14 @@ EngineSpeed MeasureEngineSpeed(const Scene& scene, const std::filesystem::path& 
   // tally once cost 24 % here, where bench/dem measures 9 %).
   std::array<std::vector<double>, 4> rates;  // plain, plain per CPU-s, tallied, tallied per CPU-s
   t.engine.set_balance_interval(scene.run.balance_every);  // as silotwin simulate will
+  const int steps = std::clamp(
+      static_cast<int>(std::lround(kCalibrationWork / static_cast<double>(t.engine.size()))),
+      kCalibrationMinSteps, kCalibrationMaxSteps);
   for (int round = 0; round < kCalibrationRounds; ++round) {
     for (const bool tallied : {false, true}) {
       t.engine.enable_tallies(tallied, dem::TallyMode::kBalance);  // silotwin simulate's W_D
       t.engine.run(2);  // the tally's first step only records
-      const auto [wall, cpu] = Rates(t.engine, kCalibrationSteps);
+      const auto [wall, cpu] = Rates(t.engine, steps);
       rates[tallied ? 2 : 0].push_back(wall);
       rates[tallied ? 3 : 1].push_back(cpu);
     }

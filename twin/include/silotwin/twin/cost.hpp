@@ -14,12 +14,18 @@
 // Speed: particle-steps per second of this build on this machine at the scene's threads, without
 // tallies (settling, the piston, a replay without the energy balance) and with the energy
 // balance's tally (a discharge with it, silotwin simulate's default), measured on a deposited
-// column of kCalibrationParcels of the scene's own parcels, walls and contact law, the two
-// alternating over kCalibrationRounds rounds of kCalibrationSteps steps each (medians; a few
-// seconds), and cached in CostOptions::cache_dir, one file per key: the build
+// column of the scene's own parcels, walls and contact law, as many parcels as the scene has
+// (rounded to two significant digits, so that scenes alike share it): the rate falls once the
+// engine's arrays outgrow the caches (the full reference column, 268,128 parcels, runs at 0.77x a
+// column of 20,000), so a column of another size would project another machine. The plain and
+// the tallied passes alternate over kCalibrationRounds rounds of kCalibrationWork particle-steps
+// each (kCalibrationMinSteps to kCalibrationMaxSteps steps; medians; seconds for a small scene,
+// about 20 s for the full column, half of it the deposition), and the result is cached in CostOptions::cache_dir, one file per key: the build
 // (a hash of the running executable), the machine (host name, CPU model, logical CPUs), the
-// thread count and the contact law's variant (rolling resistance, a second material for the
-// walls). Another build, machine, thread count or variant measures afresh. On a shared machine
+// calibration's parcel count, the thread count and the contact law's variant (rolling
+// resistance, a second material for the walls). Another build, machine, size, thread count or
+// variant measures afresh. The discharge is projected at the full column's rate throughout,
+// though the column shrinks and runs faster as it drains: an upper bound. On a shared machine
 // the wall rate depends on the load: the entry keeps the load it was measured under and the rate
 // per CPU-second, and is measured again when the machine is now calmer by a whole process.
 #pragma once
@@ -33,9 +39,13 @@
 
 namespace silotwin::twin {
 
-inline constexpr std::size_t kCalibrationParcels = 20000;
-inline constexpr int kCalibrationSteps = 150;
+inline constexpr double kCalibrationWork = 1e7;   // particle-steps per pass
+inline constexpr int kCalibrationMinSteps = 20;   // per pass, for the largest columns
+inline constexpr int kCalibrationMaxSteps = 150;  // per pass, for the smaller ones
 inline constexpr int kCalibrationRounds = 5;
+
+// The calibration column's size for a scene of `parcels` parcels (see above).
+long long CalibrationParcels(long long parcels);
 
 // $SILOTWIN_CACHE_DIR, else $XDG_CACHE_HOME/silotwin, else $HOME/.cache/silotwin, else a
 // silotwin folder in the system's temporary directory.
