@@ -1,9 +1,10 @@
 // The forced discharge of docs/physics.md in the scaled scene of
 // data_samples/scenes/forced_small.toml
-// (12 mm tube, 6 mm orifice, 18 mm of 1 mm grains, a 3.5 g piston), two overweights with two fill
-// seeds each: Q and the bottom pressure rise as the column that screens the load shortens, and the
-// heavier overweight's rise is larger and comes earlier. Four runs of ~15 s each: label `long`; a
-// single-run version runs unlabelled in forced_test.cpp.
+// (12 mm tube, 6 mm orifice, 18 mm of 1 mm grains, a 3.5 g piston), softened 20x instead of the
+// scene's 30x (see RunSeeds), two overweights with two fill seeds each: Q and the bottom pressure
+// rise as the column that screens the load shortens, and the heavier overweight's rise is larger
+// and comes earlier. Four runs of ~20 s each: label `long`; a single-run version runs unlabelled
+// in forced_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -40,6 +41,11 @@ class ForcedDischarge : public SimulateTest {
     // piston landed (t = 0.75 s, below every band). Less softening (10x) keeps the landing but
     // halves the rise of Q this test measures (+9 % +- 4.5 % for the heavier load): softening
     // biases forced flow upwards (bench/README.md), so the bands, not the landing, are the test.
+    // At 30x the heavier load still reached the watchdog inside the late band in 2 of 6 seeds
+    // (h = 6.0 and 5.1 mm, with the balance every 10 steps; 1 of 6 at the landing with it every
+    // step): a change of realisation could fail the test. At 20x all 8 runs (both loads, seeds
+    // 1-4, 2026-12-21) reached the landing, and the rises stayed: Q +17 to +22 % (heavy), +5 to
+    // +9 % (light); P +56 % and +47 %.
     stop_below_h_mm_ = kLateLo + 0.5;
     Rises r;
     double q_var = 0;
@@ -47,6 +53,7 @@ class ForcedDischarge : public SimulateTest {
       ForcedOptions o;
       o.overweight_g = overweight_g;
       o.seed = seed;
+      o.softening = 20;
       const std::string name = fmt::format("ow{}_seed{}", overweight_g, seed);
       const Scene scene = MakeForcedScene(dir_, o, name);
       const SimulateSummary s = Run(scene, name + ".h5");
@@ -74,7 +81,7 @@ class ForcedDischarge : public SimulateTest {
   }
 };
 
-// Measured (2026-12-13): overweight 3.5 g (the reference's 130 g, scaled): Q +9.0 / +8.9 %, P
+// Measured at 30x softening (2026-12-13): overweight 3.5 g (the reference's 130 g, scaled): Q +9.0 / +8.9 %, P
 // +36 / +43 %; 10.5 g: Q +23 / +18 %, P +77 / +69 % (seeds 1 / 2, late against early band). The
 // middle band's pressure rise: +128 / +103 Pa against +186 / +163 Pa. On the merged engine (exact
 // tally, grains removed once free): Q +6.2 % and +17.4 % (noise 4.4 %), P +179 / +210 Pa against

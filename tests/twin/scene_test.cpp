@@ -223,13 +223,12 @@ TEST_F(SceneTest, RejectsBadPistonAndRun) {
   ExpectError(Edit("duration_s = 0.5", "duration_s = 0.5\nthreads = -1"), {"[run] threads"});
   // 0 is every CPU the machine has, resolved when the file is read.
   EXPECT_GE(Parse(Edit("duration_s = 0.5", "duration_s = 0.5\nthreads = 0")).run.threads, 1);
-  // The energy balance every N >= 1 steps; every step unless the file says otherwise.
+  // The energy balance every N >= 1 steps; every 10 unless the file says otherwise.
   ExpectError(Edit("duration_s = 0.5", "duration_s = 0.5\nbalance_every = 0"),
               {"[run] balance_every"});
-  EXPECT_EQ(Parse(Edit("duration_s = 0.5", "duration_s = 0.5")).run.balance_every, 1u);
+  EXPECT_EQ(Parse(Edit("duration_s = 0.5", "duration_s = 0.5")).run.balance_every, 10u);
   EXPECT_EQ(
-      Parse(Edit("duration_s = 0.5", "duration_s = 0.5\nbalance_every = 10")).run.balance_every,
-      10u);
+      Parse(Edit("duration_s = 0.5", "duration_s = 0.5\nbalance_every = 1")).run.balance_every, 1u);
 }
 
 TEST_F(SceneTest, RejectsBadOutputSnapshotsScaling) {

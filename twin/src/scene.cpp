@@ -150,7 +150,7 @@ RunSettings ReadRun(const TomlSection& root, bool piston_present) {
   r.double_springs =
       t.choice("spring_precision", {"float", "double"}, std::string("float")) == "double";
   r.balance_every =
-      static_cast<std::uint64_t>(t.optional_integer("balance_every", 1, 1000000).value_or(1));
+      static_cast<std::uint64_t>(t.optional_integer("balance_every", 1, 1000000).value_or(10));
   return r;
 }
 

@@ -91,10 +91,10 @@ struct RunSettings {
   bool double_springs = false;  // spring_precision = "double": the engine's springs in double
   // The energy balance evaluated every this many steps and at every sample
   // (dem::Engine::set_balance_interval): W_D and E_el at a sample do not depend on it; the mean
-  // pressure averages the stress over the evaluated steps. 10 makes the balance nearly free at 2
-  // threads (bench/README.md, full size); 1, the default, keeps the realisations of every run
-  // before it bit-identical.
-  std::uint64_t balance_every = 1;
+  // pressure averages the stress over the evaluated steps. 10, the default, makes the balance
+  // nearly free at 2 threads (bench/README.md, full size); 1 evaluates every step (another
+  // realisation of a run: the law without the tally rounds differently).
+  std::uint64_t balance_every = 10;
 };
 
 struct OutputSettings {
