@@ -26,6 +26,7 @@ struct TrackArgs {
   std::string roi, overlay;
   bool inspect = false;
   int max_frames = 0;
+  double max_row_scatter_px = vision::kTrustedRowScatterPx;
 };
 cv::Rect ParseRoi(const std::string& text) {
   int x = 0, y = 0, w = 0, h = 0;
@@ -56,6 +57,11 @@ CommandRunner SetupTrack(CLI::App& cmd) {
   cmd.add_option("--overlay", a->overlay,
                  "also write the (first) video with the faces, base row and h(t) drawn (.mp4)");
   cmd.add_option("--max-frames", a->max_frames, "track at most this many frames per video");
+  cmd.add_option("--max-row-scatter-px", a->max_row_scatter_px,
+                 "exit 1 when the piston's rows scatter by more than this about a smooth motion "
+                 "while it moves (default 0.1, the tracker's worst bar); raise it for a piston "
+                 "that moves in jerks from frame to frame (stick-slip), which scatters by itself")
+      ->check(CLI::PositiveNumber);
   cmd.footer(
       "Examples:\n"
       "  silotwin track run1.mp4 --experiment experiment.toml -o run1.h5 --csv run1.csv\n"
@@ -71,7 +77,8 @@ CommandRunner SetupTrack(CLI::App& cmd) {
       "a confidence and flags (not tracked, low confidence, moving up, a jump, a face hidden: h "
       "then carried by the other face); the log gives the share of flagged frames and the "
       "edge-fit residual. Exit 1 (outputs written) when a video has no trustworthy track: over "
-      "10 % of its frames not tracked or of low confidence, or over 2 % moving implausibly. A "
+      "10 % of its frames not tracked or of low confidence, over 2 % moving implausibly, or rows "
+      "scattering by more than --max-row-scatter-px about a smooth motion while moving. A "
       "truncated video is tracked up to the damage (a warning names the frame). Columns: frame, "
       "t_s, piston_y_px, piston_y_err_px, base_shift_px, h_mm, Q_per_s, Q_err_per_s, "
       "Q_half_window, quality, confidence, flags (legend in the run's info). Several videos add a "
@@ -116,7 +123,7 @@ CommandRunner SetupTrack(CLI::App& cmd) {
           tr.refine_seconds);
       spdlog::info("{}: registration model: {}; exposure {:.2f}", v, tr.model, tr.exposure);
       spdlog::info("{}: {}", v, vision::FlagSummary(run));
-      if (std::string why = vision::TrustProblem(run); !why.empty())
+      if (std::string why = vision::TrustProblem(run, a->max_row_scatter_px); !why.empty())
         untrusted.push_back(fmt::format("{}: no trustworthy track: {}", v, why));
       if (!a->overlay.empty() && runs.empty()) {
         vision::WriteOverlayVideo(v, e, tr, run, a->overlay);

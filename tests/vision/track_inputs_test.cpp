@@ -205,6 +205,12 @@ TEST(TrackTrust, RowsScatteringAboutTheSmoothMotionBeyondATenthOfAPixelAreNotTru
       EXPECT_EQ(problem, "");
     else
       EXPECT_NE(problem.find("scatter"), std::string::npos) << problem;
+    // A piston that moves in jerks scatters by itself: with the bar raised above the scatter
+    // (silotwin track --max-row-scatter-px) the same rows are trusted, and the reason names it.
+    EXPECT_EQ(TrustProblem(run, 1.5 * sigma), "");
+    if (sigma >= 0.1) {
+      EXPECT_NE(problem.find("--max-row-scatter-px"), std::string::npos);
+    }
   }
 }
 

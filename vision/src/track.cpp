@@ -19,7 +19,6 @@ namespace silotwin::vision {
 
 namespace {
 
-constexpr double kTrustedRowScatterPx = 0.1;
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
@@ -292,7 +291,7 @@ FlagCounts CountFlags(const Run& run) {
 }
 }  // namespace
 
-std::string TrustProblem(const Run& run) {
+std::string TrustProblem(const Run& run, double max_row_scatter_px) {
   const FlagCounts c = CountFlags(run);
   if (c.frames == 0) return "no frames";
   const double share = 1.0 / c.frames;
@@ -309,13 +308,13 @@ std::string TrustProblem(const Run& run) {
   // the tracker is good for 0.1 px with flicker, blur or distortion; rows that scatter by more
   // about the smooth motion of a discharging piston follow something else as well
   const auto scatter = run.numbers.find("moving_row_scatter_px");
-  if (scatter != run.numbers.end() && scatter->second > kTrustedRowScatterPx)
+  if (scatter != run.numbers.end() && scatter->second > max_row_scatter_px)
     return fmt::format(
         "the piston's rows scatter by {:.2f} px from frame to frame about a smooth motion while "
-        "it moves (a discharging piston's speed changes over seconds, not frames; the tracker "
-        "is good for {} px): the registration follows the piston's surroundings or the video's "
-        "noise",
-        scatter->second, kTrustedRowScatterPx);
+        "it moves (over --max-row-scatter-px {}; the tracker is good for {} px): the "
+        "registration follows the piston's surroundings or the video's noise, or the piston "
+        "itself moves in jerks (stick-slip), which needs a higher --max-row-scatter-px",
+        scatter->second, max_row_scatter_px, kTrustedRowScatterPx);
   return "";
 }
 

@@ -49,8 +49,13 @@ Run MakeMeasurementRun(const TrackResult& tracked, const Experiment& e, const st
 
 // Why the run is not a trustworthy track (empty if it is): under 90 % of its frames tracked,
 // over 2 % physically implausible, over 10 % of low confidence, or rows that scatter by more than
-// 0.1 px about a smooth motion while the piston moves (moving_row_scatter_px).
-std::string TrustProblem(const Run& measurement);
+// max_row_scatter_px about a smooth motion while the piston moves (moving_row_scatter_px). The
+// default is the worst of the bars the tracker claims. The scatter is a floor of the rows' error
+// only where the piston's speed changes over seconds: a piston that descends in jerks from
+// frame to frame (stick-slip under a load, a small column's grain-scale steps) scatters by itself,
+// and its bar has to be raised (`silotwin track --max-row-scatter-px`).
+inline constexpr double kTrustedRowScatterPx = 0.1;
+std::string TrustProblem(const Run& measurement, double max_row_scatter_px = kTrustedRowScatterPx);
 
 // One line for the log: the share of flagged frames by cause and the edge-fit residual.
 std::string FlagSummary(const Run& measurement);
