@@ -176,7 +176,7 @@ CommandRunner SetupCheck(CLI::App& cmd) {
       "  silotwin check data_samples/studies/reduced.toml   (every row and its cost)\n"
       "Every file is checked; the exit status is 2 if any of them breaks a rule.\n"
       "For a scene, the cost of its replay is projected from a short measurement of the engine's\n"
-      "speed on this machine, on a column of the scene's size (seconds; 20 s at full\n"
+      "speed on this machine, on a column of the scene's size (seconds; 15 s at full\n"
       "size), cached per build, machine, size, threads and contact law\n"
       "in $SILOTWIN_CACHE_DIR, else $XDG_CACHE_HOME/silotwin, else ~/.cache/silotwin.");
   return [files, no_measure]() {

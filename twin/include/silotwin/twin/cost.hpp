@@ -12,22 +12,23 @@
 //              discharge's Q rises above Beverloo's (docs/physics.md), so for it this is an upper
 //              bound; an orifice Beverloo gives no flow through runs to duration_s.
 // Speed: particle-steps per second of this build on this machine at the scene's threads, without
-// tallies (settling, the piston, a replay without the energy balance) and with the energy
-// balance's tally (a discharge with it, silotwin simulate's default), measured on a deposited
-// column of the scene's own parcels, walls and contact law, as many parcels as the scene has
-// (rounded to two significant digits, so that scenes alike share it): the rate falls once the
-// engine's arrays outgrow the caches (the full reference column, 268,128 parcels, runs at 0.77x a
-// column of 20,000), so a column of another size would project another machine. The plain and
-// the tallied passes alternate over kCalibrationRounds rounds of kCalibrationWork particle-steps
-// each (kCalibrationMinSteps to kCalibrationMaxSteps steps; medians; seconds for a small scene,
-// about 20 s for the full column, half of it the deposition), and the result is cached in CostOptions::cache_dir, one file per key: the build
-// (a hash of the running executable), the machine (host name, CPU model, logical CPUs), the
-// calibration's parcel count, the thread count and the contact law's variant (rolling
-// resistance, a second material for the walls). Another build, machine, size, thread count or
-// variant measures afresh. The discharge is projected at the full column's rate throughout,
-// though the column shrinks and runs faster as it drains: an upper bound. On a shared machine
-// the wall rate depends on the load: the entry keeps the load it was measured under and the rate
-// per CPU-second, and is measured again when the machine is now calmer by a whole process.
+// tallies (settling, the piston, a replay without the energy balance) and with the energy balance's
+// tally (a discharge with it, silotwin simulate's default), measured on a deposited column of the
+// scene's own parcels, walls and contact law, as many parcels as the scene has (rounded to two
+// significant digits, so that scenes alike share it): the rate falls once the engine's arrays
+// outgrow the caches (the full reference column, 268,128 parcels, runs at 0.77x a column of
+// 20,000), so a column of another size would project another machine. The plain and the tallied
+// passes alternate over kCalibrationRounds rounds of kCalibrationWork particle-steps each
+// (kCalibrationMinSteps to kCalibrationMaxSteps steps; medians; seconds for a small scene,
+// about 15 s for the full column, most of it the deposition), and the result is cached in
+// CostOptions::cache_dir, one file per key: the build (a hash of the running executable), the
+// machine (host name, CPU model, logical CPUs), the calibration's parcel count, the thread count
+// and the contact law's variant (rolling resistance, a second material for the walls). Another
+// build, machine, size, thread count or variant measures afresh. The discharge is projected at the
+// full column's rate throughout, though the column shrinks and runs faster as it drains: an upper
+// bound. On a shared machine the wall rate depends on the load: the entry keeps the load it was
+// measured under and the rate per CPU-second, and is measured again when the machine is now calmer
+// by a whole process.
 #pragma once
 
 #include <cstddef>
