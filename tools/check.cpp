@@ -58,10 +58,10 @@ void PrintScene(const twin::Scene& s) {
   fmt::print("{}: valid scene file ({})\n", s.source_path, s.name);
   fmt::print(
       "  material         Y = {:g} Pa (used {:g} Pa), nu = {:g}, e = {:g}, mu = {:g}, "
-      "mu_wall = {:g}, mu_roll = {:g}\n",
+      "mu_wall = {:g}, mu_piston = {:g}, mu_roll = {:g}\n",
       s.material.young_modulus_Pa, s.young_modulus_used_Pa(), s.material.poisson_ratio,
       s.material.restitution, s.material.friction, s.material.wall_friction,
-      s.material.rolling_friction);
+      s.material.piston_friction_used(), s.material.rolling_friction);
   if (s.fill.packing)
     fmt::print("  fill             imported packing {}\n", s.fill.packing->string());
   else

@@ -119,6 +119,13 @@ RunMeasures Measure(const Run& run, const std::string& row) {
   m.density_kg_m3 = e.grains.density_kg_m3;
   m.friction = run.numbers.at("friction");
   m.forced = run.numbers.at("piston_present") != 0;
+  // Runs written before the piston had a friction of its own record only the wall's (or neither).
+  m.piston_friction = m.friction;
+  for (const char* key : {"piston_friction", "wall_friction"})
+    if (const auto it = run.numbers.find(key); it != run.numbers.end()) {
+      m.piston_friction = it->second;
+      break;
+    }
   m.load_g = m.forced ? e.piston.mass_g + run.numbers.at("overweight_g") : 0.0;
   m.orifice_mm = e.silo.orifice_mm;
   m.tube_mm = e.silo.diameter_mm;
@@ -428,7 +435,9 @@ Claim ClaimE(ClaimsAnalysis& a) {
 }  // namespace
 
 std::string RunMeasures::material() const {
-  return fmt::format("rho {:g}, mu {:g}", density_kg_m3, friction);
+  if (!forced || piston_friction == friction)
+    return fmt::format("rho {:g}, mu {:g}", density_kg_m3, friction);
+  return fmt::format("rho {:g}, mu {:g}, piston mu {:g}", density_kg_m3, friction, piston_friction);
 }
 
 ClaimsAnalysis AnalyseClaims(const std::filesystem::path& dir) {

@@ -88,6 +88,13 @@ TEST_F(SceneTest, ReadsValuesAndDerivesCounts) {
   EXPECT_TRUE(s.material.wall_friction_follows_friction);
   EXPECT_FALSE(Parse(Edit("friction = 0.5", "friction = 0.5\nwall_friction = 0.5"))
                    .material.wall_friction_follows_friction);
+  EXPECT_FALSE(s.material.piston_friction);  // the piston's follows the wall's
+  EXPECT_EQ(s.material.piston_friction_used(), 0.5);
+  const Scene walls = Parse(Edit("friction = 0.5", "friction = 0.5\nwall_friction = 0.8"));
+  EXPECT_EQ(walls.material.piston_friction_used(), 0.8);
+  EXPECT_EQ(Parse(Edit("friction = 0.5", "friction = 0.5\npiston_friction = 0.3"))
+                .material.piston_friction_used(),
+            0.3);
   EXPECT_EQ(s.material.rolling_friction, 0.0);
   EXPECT_EQ(*s.time_step.fraction_of_limit, 0.2);
   EXPECT_FALSE(s.time_step.step_s);
@@ -150,6 +157,8 @@ TEST_F(SceneTest, RejectsBadMaterial) {
   ExpectError(Edit("friction = 0.5", "friction = -0.1"), {"[material] friction", ">= 0"});
   ExpectError(Edit("friction = 0.5", "friction = 0.5\nwall_friction = nan"),
               {"[material] wall_friction", "finite"});
+  ExpectError(Edit("friction = 0.5", "friction = 0.5\npiston_friction = -0.1"),
+              {"[material] piston_friction", ">= 0"});
   ExpectError(Edit("friction = 0.5", "friction = 0.5\nrolling_friction = -1.0"),
               {"[material] rolling_friction", ">= 0"});
   ExpectError(Edit("friction = 0.5", "friction = \"high\""), {"[material] friction", "number"});

@@ -95,10 +95,11 @@ std::string MachineIdentity() {
 std::string SpeedKey(const Scene& s) {
   return fmt::format(
       "silotwin engine speed 4; {}; {}; {} parcels; threads {}; rolling {}; wall material {}; "
-      "springs {}; balance every {}",
+      "piston material {}; springs {}; balance every {}",
       BuildIdentity(), MachineIdentity(), CalibrationParcels(s.parcel_count()), s.run.threads,
       s.material.rolling_friction > 0 ? "CDT" : "none",
       s.material.wall_friction != s.material.friction ? "own" : "the grains'",
+      s.material.piston_friction_used() != s.material.wall_friction ? "own" : "the wall's",
       s.run.double_springs ? "double" : "float", s.run.balance_every);
 }
 

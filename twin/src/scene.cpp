@@ -35,6 +35,7 @@ MaterialSettings ReadMaterial(const TomlSection& root) {
   m.friction = t.number("friction", {NonNegative()});
   m.wall_friction = t.number_or("wall_friction", m.friction, {NonNegative()});
   m.wall_friction_follows_friction = !t.has("wall_friction");
+  m.piston_friction = t.optional_number("piston_friction", {NonNegative()});
   m.rolling_friction = t.number_or("rolling_friction", 0.0, {NonNegative()});
   return m;
 }

@@ -116,6 +116,7 @@ Run DischargeRecorder::build(const Scene& scene, double t_end_s,
   run.numbers["young_modulus_used_Pa"] = scene.young_modulus_used_Pa();
   run.numbers["friction"] = scene.material.friction;
   run.numbers["wall_friction"] = scene.material.wall_friction;
+  run.numbers["piston_friction"] = scene.material.piston_friction_used();
   run.numbers["restitution"] = scene.material.restitution;
   run.numbers["overweight_g"] = scene.piston.present ? scene.piston.overweight_g : 0.0;
   run.numbers["piston_present"] = scene.piston.present ? 1.0 : 0.0;

@@ -33,14 +33,19 @@ Twin BuildTwin(const Scene& s, double dt) {
   Twin t(st);
   const dem::Material grain = GrainMaterial(s);
   const int g = t.engine.add_material(grain);
-  int wall = g;
-  if (s.material.wall_friction != s.material.friction) {  // a second material only when needed
+  // A wall material of its own only for a friction that neither the grains nor the walls so far
+  // have: with one friction throughout, the single-material law is compiled.
+  const auto wall_material = [&](double friction, int walls_so_far) {
+    if (friction == s.material.friction) return g;
+    if (walls_so_far != g && friction == s.material.wall_friction) return walls_so_far;
     dem::Material w = grain;
-    w.friction = s.material.wall_friction;
-    wall = t.engine.add_material(w);
-    t.engine.set_pair(g, wall, s.material.restitution, s.material.wall_friction,
-                      s.material.rolling_friction);
-  }
+    w.friction = friction;
+    const int m = t.engine.add_material(w);
+    t.engine.set_pair(g, m, s.material.restitution, friction, s.material.rolling_friction);
+    return m;
+  };
+  const int wall = wall_material(s.material.wall_friction, g);
+  const int piston_face = wall_material(s.material.piston_friction_used(), wall);
   const Experiment& e = s.experiment;
   dem::CylinderWall tube;
   tube.radius = 0.5e-3 * e.silo.diameter_mm;
@@ -66,7 +71,7 @@ Twin BuildTwin(const Scene& s, double dt) {
   dem::DiskWall face;
   face.z = t.park_z;
   face.radius = 0.5e-3 * e.piston.diameter_mm;
-  t.face = t.engine.add_wall(face, wall, t.piston);
+  t.face = t.engine.add_wall(face, piston_face, t.piston);
   return t;
 }
 

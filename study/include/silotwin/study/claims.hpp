@@ -54,6 +54,7 @@ struct Curve {
 struct RunMeasures {
   std::string row;
   double density_kg_m3 = 0, friction = 0, load_g = 0, orifice_mm = 0, tube_mm = 0;
+  double piston_friction = 0;  // the piston face's (the walls' unless the scene gave its own)
   bool forced = false;
   Measured Q;                         // grains/s over the window
   Measured Q_top, Q_low;              // first and last third of the window
@@ -64,7 +65,7 @@ struct RunMeasures {
   Curve Q_of_h, P_of_h;
   std::vector<calib::MasterCurvePoint> master;  // empty if the run has no energy tallies
   Measured master_deviation;     // its points' mean relative deviation from the fitted curve
-  std::string material() const;  // "rho2500 mu0.5"
+  std::string material() const;  // "rho 2500, mu 0.5" (and the piston's friction if its own)
 };
 
 struct Claim {

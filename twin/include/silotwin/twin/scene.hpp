@@ -9,7 +9,8 @@
 //
 //   experiment = "experiment.toml"
 //   [material]   young_modulus_Pa, poisson_ratio, restitution, friction, wall_friction (optional:
-//                else the friction's, and follows it), rolling_friction (optional, 0 = off)
+//                else the friction's, and follows it), piston_friction (optional: else the
+//                wall's, and follows it), rolling_friction (optional, 0 = off)
 //   [time_step]  step_s  |  fraction_of_limit      (exactly one), allow_above_limit = false
 //   [fill]       height_mm | grains (else the experiment's fill_height_mm), method = "lattice" |
 //                "deposition", size_distribution, size_spread, seed, settle_ke_per_grain_J,
@@ -37,10 +38,15 @@ struct MaterialSettings {
   double poisson_ratio = 0.25;
   double restitution = 0.95;
   double friction = 0.5;       // grain-grain Coulomb coefficient
-  double wall_friction = 0.5;  // grain-wall (tube, base, plug, piston)
+  double wall_friction = 0.5;  // grain-wall (tube, base, plug; the piston's unless it has its own)
   // A scene without wall_friction has one friction for both contacts: whatever changes the
   // friction (a calibration, say) changes the wall's with it.
   bool wall_friction_follows_friction = true;
+  // The piston face's own (the reference piston is Plexiglas, the tube glass); unset: the wall
+  // friction's, whatever sets that. A grain in the corner of face and tube, rolling or sliding on
+  // both, holds any load once piston_friction * wall_friction >= 1 (docs/engine.md).
+  std::optional<double> piston_friction;
+  double piston_friction_used() const { return piston_friction.value_or(wall_friction); }
   double rolling_friction = 0.0;  // constant directional torque coefficient; 0 = model off
 };
 
