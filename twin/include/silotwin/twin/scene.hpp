@@ -43,8 +43,8 @@ struct MaterialSettings {
   // friction (a calibration, say) changes the wall's with it.
   bool wall_friction_follows_friction = true;
   // The piston face's own (the reference piston is Plexiglas, the tube glass); unset: the wall
-  // friction's, whatever sets that. A grain in the corner of face and tube, rolling or sliding on
-  // both, holds any load once piston_friction * wall_friction >= 1 (docs/engine.md).
+  // friction's, whatever sets that. A grain in the corner of face and tube holds any load on those
+  // two contacts alone once piston_friction and wall_friction are both 1 or more (docs/engine.md).
   std::optional<double> piston_friction;
   double piston_friction_used() const { return piston_friction.value_or(wall_friction); }
   double rolling_friction = 0.0;  // constant directional torque coefficient; 0 = model off
