@@ -262,12 +262,18 @@ Claim ClaimA(const ClaimsAnalysis& a) {
   return c;
 }
 
-// Forced runs of one material, by load.
-std::map<std::pair<double, double>, std::vector<const RunMeasures*>> ForcedByMaterial(
-    const ClaimsAnalysis& a) {
-  std::map<std::pair<double, double>, std::vector<const RunMeasures*>> out;
+// ", piston mu 0.5" for a forced run whose piston has a friction of its own, else "".
+std::string PistonNote(const RunMeasures& m) {
+  return m.forced && m.piston_friction != m.friction
+             ? fmt::format(", piston mu {:g}", m.piston_friction)
+             : std::string();
+}
+
+// Forced runs of one material (and one piston), by load.
+std::map<std::string, std::vector<const RunMeasures*>> ForcedByMaterial(const ClaimsAnalysis& a) {
+  std::map<std::string, std::vector<const RunMeasures*>> out;
   for (const auto& m : a.runs)
-    if (m.forced) out[{m.density_kg_m3, m.friction}].push_back(&m);
+    if (m.forced) out[m.material()].push_back(&m);
   for (auto& [k, v] : out)
     std::sort(v.begin(), v.end(), [](auto* x, auto* y) { return x->load_g < y->load_g; });
   return out;
@@ -306,27 +312,29 @@ Claim ClaimB(const ClaimsAnalysis& a) {
   return c;
 }
 
-// Rise differences between runs that differ in one property, others equal.
+// Rise differences between runs that differ in one property, others equal: each run against
+// every run at the next smaller value (several runs at one value differ in their piston, which
+// `others` names or, with name_pistons, each side does).
 void CompareRises(const ClaimsAnalysis& a, const std::string& what,
                   const std::function<double(const RunMeasures&)>& property,
-                  const std::function<std::string(const RunMeasures&)>& others, Claim& c,
-                  Tally& smaller) {
-  std::map<std::string, std::vector<const RunMeasures*>> groups;
+                  const std::function<std::string(const RunMeasures&)>& others, bool name_pistons,
+                  Claim& c, Tally& smaller) {
+  const auto piston = [&](const RunMeasures& m) { return name_pistons ? PistonNote(m) : ""; };
+  std::map<std::string, std::map<double, std::vector<const RunMeasures*>>> groups;
   for (const auto& m : a.runs)
-    if (m.forced) groups[others(m)].push_back(&m);
-  for (auto& [key, runs] : groups) {
-    std::sort(runs.begin(), runs.end(),
-              [&](auto* x, auto* y) { return property(*x) < property(*y); });
-    for (std::size_t i = 1; i < runs.size(); ++i) {
-      const Measured d = Difference(runs[i]->rise, runs[i - 1]->rise);
-      smaller.add(d, false);
-      c.evidence.push_back(
-          fmt::format("{} {:g} against {:g} ({}): rise {:+.1f} % +- {:.1f} % "
-                      "({:+.1f} sigma)",
-                      what, property(*runs[i]), property(*runs[i - 1]), key, 100 * d.value,
-                      100 * d.error, Sigmas(d)));
-    }
-  }
+    if (m.forced) groups[others(m)][property(m)].push_back(&m);
+  for (const auto& [key, by_value] : groups)
+    for (auto lower = by_value.begin(), upper = std::next(lower);
+         lower != by_value.end() && upper != by_value.end(); ++lower, ++upper)
+      for (const auto* hi : upper->second)
+        for (const auto* lo : lower->second) {
+          const Measured d = Difference(hi->rise, lo->rise);
+          smaller.add(d, false);
+          c.evidence.push_back(fmt::format(
+              "{} {:g}{} against {:g}{} ({}): rise {:+.1f} % +- {:.1f} % ({:+.1f} sigma)", what,
+              upper->first, piston(*hi), lower->first, piston(*lo), key, 100 * d.value,
+              100 * d.error, Sigmas(d)));
+        }
 }
 
 Claim ClaimC(const ClaimsAnalysis& a) {
@@ -335,14 +343,16 @@ Claim ClaimC(const ClaimsAnalysis& a) {
   Tally density, friction;
   CompareRises(
       a, "density", [](const RunMeasures& m) { return m.density_kg_m3; },
-      [](const RunMeasures& m) { return fmt::format("mu {:g}, {:g} g", m.friction, m.load_g); }, c,
-      density);
+      [](const RunMeasures& m) {
+        return fmt::format("mu {:g}{}, {:g} g", m.friction, PistonNote(m), m.load_g);
+      },
+      false, c, density);
   CompareRises(
       a, "friction", [](const RunMeasures& m) { return m.friction; },
       [](const RunMeasures& m) {
         return fmt::format("rho {:g}, {:g} g", m.density_kg_m3, m.load_g);
       },
-      c, friction);
+      true, c, friction);
   c.verdict = fmt::format("denser grains: {}; higher friction: {}",
                           density.verdict("density pairs"), friction.verdict("friction pairs"));
   if (density.holds() && friction.holds()) c.verdict = "holds (" + c.verdict + ")";
@@ -435,9 +445,7 @@ Claim ClaimE(ClaimsAnalysis& a) {
 }  // namespace
 
 std::string RunMeasures::material() const {
-  if (!forced || piston_friction == friction)
-    return fmt::format("rho {:g}, mu {:g}", density_kg_m3, friction);
-  return fmt::format("rho {:g}, mu {:g}, piston mu {:g}", density_kg_m3, friction, piston_friction);
+  return fmt::format("rho {:g}, mu {:g}{}", density_kg_m3, friction, PistonNote(*this));
 }
 
 ClaimsAnalysis AnalyseClaims(const std::filesystem::path& dir) {

@@ -5,6 +5,7 @@
 // recovered, and each claim's verdict must follow from the truth it was given.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -32,6 +33,7 @@ struct Truth {
   double rise_amplitude = 0;                          // A
   double noise = 0.02;
   unsigned seed = 1;
+  double piston_friction = std::nan("");  // NaN: the run records none (it follows the walls')
 };
 
 std::string ExperimentToml(double density) {
@@ -101,6 +103,7 @@ silotwin::Run Discharge(const Truth& truth) {
                  {"overweight_g", std::max(0.0, truth.load_g - 10)},
                  {"Q_window_s", window},
                  {"output_interval_s", dt}};
+  if (!std::isnan(truth.piston_friction)) run.numbers["piston_friction"] = truth.piston_friction;
   return run;
 }
 
@@ -211,6 +214,43 @@ TEST(Claims, AClaimTheRunsContradictIsSaidNotToHold) {
   const ClaimsAnalysis a = AnalyseClaims(dir.path());
   EXPECT_TRUE(ClaimOf(a, "a").verdict.starts_with("does not hold")) << ClaimsText(a);
   EXPECT_TRUE(ClaimOf(a, "c").verdict.starts_with("denser grains: does not hold")) << ClaimsText(a);
+}
+
+// The studies' extra rows: the friction-1.0 forced runs again under a piston of friction 0.5,
+// beside the grid's. Such runs are a material of their own for the loads (claim b), and the
+// friction comparison (claim c) sets each run at 1.0 against those at 0.5, never one piston
+// against the other.
+TEST(Claims, RunsUnderAPistonOfItsOwnFrictionAreAMaterialOfTheirOwn) {
+  TempDir dir("claims_piston");
+  std::vector<Truth> truth = PublishedTruth(0.02);
+  unsigned seed = 100;
+  for (const Truth& t : PublishedTruth(0.02))
+    if (t.friction == 1.0 && t.load_g > 0) {
+      Truth own = t;
+      own.row += "_piston0.5";
+      own.piston_friction = 0.5;
+      own.seed = seed++;
+      truth.push_back(own);
+    }
+  WriteSweep(dir.path(), truth);
+  const ClaimsAnalysis a = AnalyseClaims(dir.path());
+  ASSERT_EQ(a.runs.size(), 22u);
+  const auto has = [](const Claim& c, const std::string& text) {
+    return std::any_of(c.evidence.begin(), c.evidence.end(),
+                       [&](const std::string& line) { return line.find(text) != line.npos; });
+  };
+  const Claim& b = ClaimOf(a, "b");
+  EXPECT_TRUE(has(b, "130 g against 50 g (rho 2500, mu 1, piston mu 0.5)")) << ClaimsText(a);
+  EXPECT_TRUE(has(b, "130 g against 50 g (rho 2500, mu 1)")) << ClaimsText(a);
+  EXPECT_FALSE(has(b, "130 g against 130 g")) << ClaimsText(a);
+  const Claim& c = ClaimOf(a, "c");
+  EXPECT_TRUE(has(c, "friction 1, piston mu 0.5 against 0.5 (rho 2500, 130 g)")) << ClaimsText(a);
+  EXPECT_TRUE(has(c, "friction 1 against 0.5 (rho 2500, 130 g)")) << ClaimsText(a);
+  EXPECT_FALSE(has(c, "friction 1 against 1")) << ClaimsText(a);
+  EXPECT_FALSE(has(c, "0.5 against 1")) << ClaimsText(a);
+  EXPECT_TRUE(has(c, "density 2500 against 1000 (mu 1, piston mu 0.5, 130 g)")) << ClaimsText(a);
+  for (const char* id : {"b", "c"})
+    EXPECT_TRUE(ClaimOf(a, id).verdict.starts_with("holds (")) << ClaimsText(a);
 }
 
 TEST(Claims, ADirectoryWithoutASweepIsBadInput) {
