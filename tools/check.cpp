@@ -134,7 +134,7 @@ void PrintStudy(const study::Study& s, bool measure) {
   for (const auto& row : s.rows) {
     const twin::Scene& scene = row.scene;
     const twin::ReplayCost c = twin::EstimateCost(scene, o);
-    const std::string key = twin::PackingKey(scene, c.dt_s);
+    const std::string key = twin::PackingKey(scene, c.dt_s, twin::PackingScope::kAnyBuild);
     const bool first = !packings.count(key);
     if (first) packings[key] = static_cast<char>('A' + packings.size() % 26);
     // A row that finds its packing settled pays only for the piston and the discharge.

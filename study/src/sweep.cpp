@@ -102,6 +102,7 @@ twin::SimulateSummary SimulateRow(const RowJob& job, const std::atomic<bool>* in
   twin::SimulateOptions o;
   o.output = job.output;
   o.packing_cache = job.packings;
+  o.packing_scope = twin::PackingScope::kAnyBuild;  // the sweep's own, across builds
   o.progress = false;
   o.energy_balance = job.energy_balance;
   o.interrupt = interrupt;
@@ -277,7 +278,7 @@ std::vector<parallel::Job> Jobs(const Study& study, const SweepOptions& o,
   for (std::size_t i = 0; i < study.rows.size(); ++i) {
     twin::Scene scene = study.rows[i].scene;
     if (o.threads_per_run > 0) scene.run.threads = o.threads_per_run;
-    keys[i] = twin::PackingKey(scene, twin::SceneTimeStep(scene));
+    keys[i] = twin::PackingKey(scene, twin::SceneTimeStep(scene), twin::PackingScope::kAnyBuild);
     if (records[i].status == RowStatus::kFinished) settled[keys[i]] = true;
   }
   std::vector<parallel::Job> jobs;

@@ -99,12 +99,14 @@ class SimulateTest : public ::testing::Test {
     o.cost_cache = dir_ / "cost_cache";
     o.exact_dissipation = exact_dissipation_;
     o.stop_below_h_mm = stop_below_h_mm_;
+    o.packing_scope = packing_scope_;
     return Simulate(scene, o);
   }
   // W_D from the engine's exact per-contact tally (the validation mode) instead of the balance.
   bool exact_dissipation_ = false;
   // Stop once the column is this short (SimulateOptions::stop_below_h_mm).
   std::optional<double> stop_below_h_mm_;
+  PackingScope packing_scope_ = PackingScope::kThisBuild;  // kAnyBuild: as a sweep keeps them
   silotwin::Run Series(const std::string& out) { return ReadRuns(dir_ / out).at(0); }
 
   std::filesystem::path dir_;

@@ -14,6 +14,7 @@
 
 #include "silotwin/core/error.hpp"
 #include "silotwin/core/timeseries.hpp"
+#include "silotwin/core/version.hpp"
 #include "silotwin/twin/scene.hpp"
 #include "silotwin/twin/simulate.hpp"
 #include "simulate_fixture.hpp"
@@ -128,6 +129,35 @@ TEST_F(SimulateTest, SettledPackingIsReusedByKey) {
   const SimulateSummary other = Run(MakeScene(o, "reuse2"), "third.h5");
   EXPECT_FALSE(other.packing_reused);
   EXPECT_NE(other.packing_file, first.packing_file);
+}
+
+// A sweep keeps its packings for every build that resumes it (as it keeps its finished rows), a
+// cache only for the build that settled them: the two keys differ in the build alone, and
+// neither finds the other's packing.
+TEST_F(SimulateTest, ASweepsPackingsServeEveryBuildACachesOnlyItsOwn) {
+  SceneOptions o;
+  o.fill_mm = 6;
+  o.duration_s = 0.03;
+  const Scene scene = MakeScene(o, "scope");
+  const double dt = SceneTimeStep(scene);
+  std::string this_build = PackingKeyText(scene, dt, PackingScope::kThisBuild);
+  const std::string any_build = PackingKeyText(scene, dt, PackingScope::kAnyBuild);
+  EXPECT_NE(this_build.find(VersionDetail()), std::string::npos) << this_build;
+  EXPECT_EQ(any_build.find(VersionDetail()), std::string::npos) << any_build;
+  this_build.replace(this_build.find(VersionDetail()), std::string(VersionDetail()).size(),
+                     "(any build)");
+  EXPECT_EQ(this_build, any_build);
+
+  packing_scope_ = PackingScope::kAnyBuild;
+  const SimulateSummary sweep = Run(scene, "sweep.h5");
+  EXPECT_FALSE(sweep.packing_reused);
+  EXPECT_EQ(sweep.packing_file.filename(),
+            "packing-" + PackingKey(scene, dt, PackingScope::kAnyBuild) + ".h5");
+  EXPECT_TRUE(Run(scene, "sweep2.h5").packing_reused);
+  packing_scope_ = PackingScope::kThisBuild;
+  const SimulateSummary cache = Run(scene, "cache.h5");
+  EXPECT_FALSE(cache.packing_reused);
+  EXPECT_NE(cache.packing_file, sweep.packing_file);
 }
 
 // An imported packing with a sphere outside the tube is refused, naming the file and the sphere.

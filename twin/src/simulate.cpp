@@ -61,7 +61,7 @@ Simulation::Simulation(const Scene& scene, const SimulateOptions& options)
       checkpoint_period_s_(CheckpointPeriod_s(scene, options)) {}
 
 std::filesystem::path Simulation::packing_file() const {
-  return o_.packing_cache / ("packing-" + PackingKey(s_, dt_) + ".h5");
+  return o_.packing_cache / ("packing-" + PackingKey(s_, dt_, o_.packing_scope) + ".h5");
 }
 
 void Simulation::step() {
@@ -87,7 +87,7 @@ void Simulation::start_fresh() {
   if (PathExists(file)) {
     const h5::H5File f = h5::H5File::Open(file);
     const auto key = f.root().string_attr("key");
-    if (key && *key == PackingKeyText(s_, dt_)) {
+    if (key && *key == PackingKeyText(s_, dt_, o_.packing_scope)) {
       t_.engine.restore_state(ReadEngineState(f.root().open_group("engine")));
       // The run states the packing's settling as if it had settled it: the same numbers
       // whichever run of a sweep settled the packing.
@@ -162,7 +162,7 @@ bool Simulation::settle() {
 void Simulation::save_packing() const {
   std::filesystem::create_directories(o_.packing_cache);
   h5::H5File f = h5::H5File::Create(packing_file());
-  f.root().set_attr("key", PackingKeyText(s_, dt_));
+  f.root().set_attr("key", PackingKeyText(s_, dt_, o_.packing_scope));
   f.root().set_attr("silotwin_format", "dem_packing");
   f.root().set_attr("settle_time_s", t_.engine.time_s());
   f.root().set_attr("ke_per_parcel_J", b_.settle_ke);
@@ -388,7 +388,7 @@ double SceneTimeStep(const Scene& s) {
                                                           ExpectedImpactSpeed(s));
 }
 
-std::string PackingKeyText(const Scene& s, double dt_s) {
+std::string PackingKeyText(const Scene& s, double dt_s, PackingScope scope) {
   const Experiment& e = s.experiment;
   std::string packing_hash = "none";
   if (s.fill.packing) packing_hash = fmt::format("{:016x}", Fnv1a(ReadTextFile(*s.fill.packing)));
@@ -398,10 +398,10 @@ std::string PackingKeyText(const Scene& s, double dt_s) {
       "seed={} settle={:.17g} J max={:.17g} s packing={} unit={:.17g}; material Y={:.17g} "
       "nu={:.17g} e={:.17g} mu={:.17g} mu_w={:.17g} mu_r={:.17g}; dt={:.17g} s threads={}; "
       "coarse={:.17g} softening={:.17g} springs={}",
-      VersionDetail(), e.silo.diameter_mm, e.silo.height_mm, e.grains.diameter_mm,
-      e.grains.density_kg_m3, e.grains.bulk_density_kg_m3, e.piston.height_mm, e.piston.diameter_mm,
-      s.fill.packing ? -1 : s.parcel_count(), ToString(s.fill.method),
-      ToString(s.fill.size_distribution), s.fill.size_spread, s.fill.seed,
+      scope == PackingScope::kThisBuild ? VersionDetail() : "(any build)", e.silo.diameter_mm,
+      e.silo.height_mm, e.grains.diameter_mm, e.grains.density_kg_m3, e.grains.bulk_density_kg_m3,
+      e.piston.height_mm, e.piston.diameter_mm, s.fill.packing ? -1 : s.parcel_count(),
+      ToString(s.fill.method), ToString(s.fill.size_distribution), s.fill.size_spread, s.fill.seed,
       s.fill.settle_ke_per_grain_J, s.fill.settle_max_s, packing_hash, s.fill.packing_unit_m,
       s.material.young_modulus_Pa, s.material.poisson_ratio, s.material.restitution,
       s.material.friction, s.material.wall_friction, s.material.rolling_friction, dt_s,
@@ -409,8 +409,8 @@ std::string PackingKeyText(const Scene& s, double dt_s) {
       s.run.double_springs ? "double" : "float");
 }
 
-std::string PackingKey(const Scene& s, double dt_s) {
-  return fmt::format("{:016x}", Fnv1a(PackingKeyText(s, dt_s)));
+std::string PackingKey(const Scene& s, double dt_s, PackingScope scope) {
+  return fmt::format("{:016x}", Fnv1a(PackingKeyText(s, dt_s, scope)));
 }
 
 SimulateSummary Simulate(const Scene& scene, const SimulateOptions& options) {

@@ -3,8 +3,9 @@
 //   fill       the parcels are placed at once on a jittered loose lattice in the tube (or imported
 //              from an "x y z r" packing) and fall onto the plug (a full plane at the base) until
 //              the kinetic energy per parcel is below the scene's criterion. The settled packing is
-//              saved in the packing cache under a key of everything that determines it; a later run
-//              with the same key starts from it.
+//              saved in the packing cache under a key of everything that determines it (the build
+//              included, but in a sweep's own packings: PackingScope); a later run with the same
+//              key starts from it.
 //   piston     (if present) placed just above the highest grain and released onto the column with a
 //              viscous drag on it for [piston] settle_s, the plug still closed.
 //   discharge  the plug is swapped for the base plate with its orifice; grains whose centre crosses
@@ -37,10 +38,17 @@
 
 namespace silotwin::twin {
 
+// Which builds a settled packing serves. kThisBuild: a cache (a packing settled by another version
+// is settled afresh, so that a result does not depend on what the cache held). kAnyBuild: a
+// sweep's own packings, kept for every build that resumes the sweep, as its finished rows are, so
+// that the rows of one material keep starting from one packing.
+enum class PackingScope { kThisBuild, kAnyBuild };
+
 struct SimulateOptions {
-  std::filesystem::path output;                  // RUN.h5 (snapshots: RUN.xdmf, RUN.snapshots/)
-  std::optional<std::filesystem::path> csv;      // CSV export of the series
-  std::filesystem::path packing_cache;           // folder of settled packings
+  std::filesystem::path output;              // RUN.h5 (snapshots: RUN.xdmf, RUN.snapshots/)
+  std::optional<std::filesystem::path> csv;  // CSV export of the series
+  std::filesystem::path packing_cache;       // folder of settled packings
+  PackingScope packing_scope = PackingScope::kThisBuild;
   bool resume = false;                           // continue from RUN.h5.resume
   const std::atomic<bool>* interrupt = nullptr;  // polled every step: save state and stop
   // Behave as if interrupted once this much simulated time (fill included) has passed (tests).
@@ -100,9 +108,12 @@ struct SimulateSummary {
 SimulateSummary Simulate(const Scene& scene, const SimulateOptions& options);
 
 // The packing key: a hash of everything that determines the settled packing, and the canonical text
-// it hashes (stored in the packing file so that a reader sees what it was made from).
-std::string PackingKeyText(const Scene& scene, double dt_s);
-std::string PackingKey(const Scene& scene, double dt_s);
+// it hashes (stored in the packing file so that a reader sees what it was made from). With
+// kThisBuild the build (version, commit, flags) is part of it.
+std::string PackingKeyText(const Scene& scene, double dt_s,
+                           PackingScope scope = PackingScope::kThisBuild);
+std::string PackingKey(const Scene& scene, double dt_s,
+                       PackingScope scope = PackingScope::kThisBuild);
 // The time step a scene runs at: [time_step] step_s, or fraction_of_limit of the engine's stable
 // step for the scene's smallest grain at its fastest expected impact.
 double SceneTimeStep(const Scene& scene);
