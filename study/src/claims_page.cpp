@@ -1,6 +1,10 @@
 #include "silotwin/study/claims_page.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -43,11 +47,12 @@ std::string Cell(const Measured& m, double scale = 1, const char* unit = "") {
 }
 
 std::vector<std::vector<std::string>> RunTable(const ClaimsAnalysis& a) {
-  std::vector<std::vector<std::string>> t = {{"run", "rho (kg/m³)", "mu", "load (g)", "D (mm)",
-                                              "Q (1/s)", "rise of Q", "onset h/Ds", "ΔP_bottom",
-                                              "W_D* off the curve"}};
+  std::vector<std::vector<std::string>> t = {{"run", "rho (kg/m³)", "mu", "piston mu", "load (g)",
+                                              "D (mm)", "Q (1/s)", "rise of Q", "onset h/Ds",
+                                              "ΔP_bottom", "W_D* off the curve"}};
   for (const auto& m : a.runs)
     t.push_back({m.row, fmt::format("{:g}", m.density_kg_m3), fmt::format("{:g}", m.friction),
+                 m.forced ? fmt::format("{:g}", m.piston_friction) : "–",
                  m.forced ? fmt::format("{:g}", m.load_g) : "unforced",
                  fmt::format("{:g}", m.orifice_mm), Cell(m.Q), Cell(m.rise, 100, " %"),
                  std::isfinite(m.onset_h_over_Ds) ? fmt::format("{:.2f}", m.onset_h_over_Ds) : "–",
@@ -192,7 +197,18 @@ std::vector<report::PageSection> ClaimsPage(const ClaimsAnalysis& a) {
       "(batch means over each run's flowing window). The evidence for each claim is in "
       "claims.json and in the text `silotwin sweep --analyse` prints.",
       a.runs.size(), a.dir.string(), kSigmas));
-  for (const auto& s : a.skipped) verdicts.paragraphs.push_back("Not analysed: " + s);
+  // The rows left out ("row: why"), one line per reason, in the order they first appear.
+  std::vector<std::pair<std::string, std::vector<std::string>>> left_out;
+  for (const auto& s : a.skipped) {
+    const std::size_t colon = s.find(": ");
+    const std::string why = s.substr(colon + 2), row = s.substr(0, colon);
+    auto it = std::find_if(left_out.begin(), left_out.end(),
+                           [&](const auto& reason) { return reason.first == why; });
+    if (it == left_out.end()) it = left_out.insert(left_out.end(), {why, {}});
+    it->second.push_back(row);
+  }
+  for (const auto& [why, rows] : left_out)
+    verdicts.paragraphs.push_back(fmt::format("Not analysed ({}): {}", why, fmt::join(rows, ", ")));
   page.push_back(std::move(verdicts));
   page.push_back({"The runs", {}, RunTable(a), {}});
   page.push_back(
