@@ -8,30 +8,16 @@
 #include <string>
 
 #include "silo.hpp"
+#include "support/reference_apparatus.hpp"
 
 namespace silotwin::twin {
 namespace {
-
-const char* kExperiment = R"(
-[silo]
-diameter_mm = 20.0
-orifice_mm = 6.0
-height_mm = 100.0
-[grains]
-diameter_mm = 1.0
-density_kg_m3 = 2500.0
-bulk_density_kg_m3 = 1475.0
-[piston]
-height_mm = 10.0
-diameter_mm = 19.0
-mass_g = 20.0
-)";
 
 Scene MakeScene(const std::string& walls) {
   const auto dir =
       std::filesystem::temp_directory_path() / ("silotwin_silo_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
-  std::ofstream(dir / "exp.toml") << kExperiment;
+  std::ofstream(dir / "exp.toml") << silotwin::testing::ReferenceApparatusToml("silo", 0, "");
   Scene s = ParseScene(R"(experiment = "exp.toml"
 [material]
 young_modulus_Pa = 70e6
