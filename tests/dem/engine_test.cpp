@@ -415,5 +415,51 @@ TEST(Body, FallsFreelyThenRestsOnTheGrains) {
   EXPECT_NEAR(e.body(piston).velocity_m_s, 0.0, 1e-6);
 }
 
+// A grain in the corner of a piston's face and the tube, pressed into the tube by a side force
+// (gravity turned sideways, so that the piston's load is the only vertical force): its torques
+// balance only with the face's friction equal to the tube's, and its vertical forces with the
+// tube's friction equal to the face's push, so the face's friction T_p = N_p. Stuck contacts can
+// give that only with mu_piston >= 1 (and mu_wall >= N_p / N_w); below, the grain rolls down the
+// tube under the piston. Returns how far the piston went down.
+double PistonDescentOverACornerGrain(double piston_friction, double wall_friction) {
+  Settings s;
+  s.gravity = {100, 0, 0};  // the grain's 1.3e-4 N into the tube
+  s.skin_m = 0.1 * kR;
+  const Material grain = Glass(0.5, 10.0);  // a pair's friction is the smaller of the two
+  s.dt_s = StableStep(grain, kR, kRho, 0.5);
+  Engine e(s);
+  e.add_material(grain);
+  const int tube_material = e.add_material(Glass(0.5, wall_friction));
+  const int face_material = e.add_material(Glass(0.5, piston_friction));
+  const double tube = 5 * kR;
+  e.add_wall(CylinderWall{0, 0, tube}, tube_material);
+  e.add_grain(Sphere({tube - kR, 0, 0}, {}, kR, kRho));
+  BodySpec spec;
+  spec.mass_kg = 1e-5;  // 8 grains
+  spec.z_m = kR;
+  spec.load_N = -1e-4;  // the tube carries it if mu_wall >= 1e-4 / (1e-4 + 1.3e-4) = 0.43
+  const int piston = e.add_body(spec);
+  DiskWall face;
+  face.z = spec.z_m;
+  face.radius = tube;
+  e.add_wall(face, face_material, piston);
+  e.run(20000);  // 32 ms
+  std::printf("corner grain, mu_piston %g, mu_wall %g: the piston went down %.3g m\n",
+              piston_friction, wall_friction, spec.z_m - e.body(piston).z_m);
+  return spec.z_m - e.body(piston).z_m;
+}
+
+// The thresholds as the balance puts them, each bracketed within 5 %: mu_piston = 1, and
+// mu_wall = N_p / N_w = 1e-4 / (1e-4 + 1.309e-4) = 0.433. Measured on 21 Dec: held at 1.02 and
+// 0.45 (the piston 2e-6 and 4e-6 m down, elastic), slipping at 0.98 and 0.40 (2 mm in 32 ms).
+TEST(Body, AGrainInTheCornerOfFaceAndTubeHoldsThePistonOnlyIfTheFaceFrictionIsOneOrMore) {
+  EXPECT_LT(PistonDescentOverACornerGrain(1.5, 0.6), 0.02 * kR);   // held
+  EXPECT_LT(PistonDescentOverACornerGrain(1.05, 0.6), 0.02 * kR);  // held
+  EXPECT_GT(PistonDescentOverACornerGrain(0.95, 0.6), 2 * kR);     // rolls down the tube
+  EXPECT_GT(PistonDescentOverACornerGrain(0.5, 1.5), 2 * kR);      // a tube of any friction
+  EXPECT_LT(PistonDescentOverACornerGrain(1.5, 0.46), 0.02 * kR);  // held
+  EXPECT_GT(PistonDescentOverACornerGrain(1.5, 0.41), 2 * kR);     // slides down the tube
+}
+
 }  // namespace
 }  // namespace silotwin::dem
