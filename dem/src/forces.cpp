@@ -329,19 +329,25 @@ void Engine::Impl::pair_forces(int t, double dt_history) {
     n = 0;
   };
 
+  // The filter keeps its count and the row's end in locals: written through `n` (which flush
+  // reads) and reread from `rs` (which the batch's stores could alias), they would go through
+  // memory on every listed pair.
   for (std::uint32_t i = begin; i < end; ++i) {
     const Vec3 xi = xp[i];
     const double ri = rp[i];
-    for (std::uint32_t k = rs[i]; k < rs[i + 1]; ++k) {
+    const std::uint32_t row_end = rs[i + 1];
+    std::uint32_t count = n;
+    for (std::uint32_t k = rs[i]; k < row_end; ++k) {
       const std::uint32_t j = nb[k];
       const Vec3 d = xi - xp[j];
       const double rsum = ri + rp[j];
       const bool touch = Norm2(d) < rsum * rsum;
-      b.k[n] = k, b.i[n] = i, b.j[n] = j;
-      b.dx[n] = d.x, b.dy[n] = d.y, b.dz[n] = d.z;
-      n += static_cast<std::uint32_t>(touch) | hist.holds(k);
-      if (n == kLanes) flush();
+      b.k[count] = k, b.i[count] = i, b.j[count] = j;
+      b.dx[count] = d.x, b.dy[count] = d.y, b.dz[count] = d.z;
+      count += static_cast<std::uint32_t>(touch) | hist.holds(k);
+      if (count == kLanes) n = count, flush(), count = 0;
     }
+    n = count;
   }
   flush();
   Collect(b, V::Tally::kOn, sums);
