@@ -127,6 +127,14 @@ CommandRunner SetupSimulate(CLI::App& cmd) {
     PrintPhase("settle", s.settle);
     PrintPhase("piston", s.piston);
     PrintPhase("discharge", s.discharge);
+    if (s.run.pieces != 1) {  // resumed: what the whole run cost, its earlier pieces included
+      if (s.run.pieces == 0)
+        fmt::print("  whole run        resumed from a state that did not record its cost\n");
+      else
+        fmt::print(
+            "  whole run        {} pieces: {:.1f} s wall, {:.1f} CPU-s, {:.4g} particle-steps\n",
+            s.run.pieces, s.run.wall_s, s.run.cpu_s, s.run.particle_steps);
+    }
     const double peak = PeakRssBytes();
     fmt::print("  memory           engine {:.0f} B/parcel; peak RSS {:.0f} MiB ({:.0f} B/parcel)\n",
                s.engine_bytes_per_parcel, peak / (1 << 20),

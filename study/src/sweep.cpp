@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <limits>
 #include <string_view>
 #include <utility>
@@ -62,20 +61,16 @@ struct RowJob {
   }
 };
 
-std::string EncodeSummary(const twin::SimulateSummary& s, int threads, double cpu_s) {
+// The run's cost is the whole run's, over the invocations that made it. Its CPU time is known
+// only for a run of one thread: the engine runs a one-thread team on the thread that meets it,
+// whose clock then is the run's own, where the process's holds the other rows of a local pool.
+std::string EncodeSummary(const twin::SimulateSummary& s, int threads) {
   WireWriter w;
   w.u64(s.finished ? 1 : 0).str(s.stop_reason).f64(s.mean_Q_per_s).f64(s.t_end_s);
-  w.f64(s.grains_out).f64(s.closure_error).f64(s.wall_s).u64(s.packing_reused ? 1 : 0);
-  w.u64(static_cast<std::uint64_t>(threads)).f64(s.particle_steps_per_s * s.wall_s).f64(cpu_s);
+  w.f64(s.grains_out).f64(s.closure_error).f64(s.run.wall_s).u64(s.packing_reused ? 1 : 0);
+  w.u64(static_cast<std::uint64_t>(threads)).f64(s.run.particle_steps);
+  w.f64(threads == 1 ? s.run.cpu_s : kNaN).u64(static_cast<std::uint64_t>(s.run.pieces));
   return w.take();
-}
-
-// CPU seconds of the calling thread: a run's own when it runs one thread (the engine runs a
-// one-thread team on the thread that meets it).
-double ThreadCpuSeconds() {
-  timespec t{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
 
 void DecodeSummary(const std::string& bytes, RowRecord& r) {
@@ -91,6 +86,7 @@ void DecodeSummary(const std::string& bytes, RowRecord& r) {
   r.threads = static_cast<int>(in.u64());
   r.particle_steps = in.f64();
   r.cpu_s = in.f64();
+  r.pieces = static_cast<int>(in.u64());
   in.expect_end();
 }
 
@@ -106,6 +102,7 @@ twin::SimulateSummary SimulateRow(const RowJob& job, const std::atomic<bool>* in
   o.progress = false;
   o.energy_balance = job.energy_balance;
   o.interrupt = interrupt;
+  o.cpu_clock = scene.run.threads == 1 ? twin::CpuClock::kThread : twin::CpuClock::kProcess;
   o.resume = PathExists(twin::ResumeFileFor(o.output));
   if (!o.resume) return twin::Simulate(scene, o);
   try {
@@ -135,6 +132,7 @@ json ToJson(const RowRecord& r) {
           {"wall_s", Number(r.wall_s)},
           {"cpu_s", Number(r.cpu_s)},
           {"particle_steps", Number(r.particle_steps)},
+          {"pieces", r.pieces},
           {"threads", r.threads},
           {"packing_reused", r.packing_reused},
           {"tool_version", r.tool_version},
@@ -163,6 +161,7 @@ RowRecord FromJson(const json& j, const std::string& file) {
   r.wall_s = Number(j.at("wall_s"));
   r.cpu_s = Number(j.value("cpu_s", json()));
   r.particle_steps = Number(j.value("particle_steps", json()));
+  r.pieces = j.value("pieces", 0);
   r.threads = j.at("threads").get<int>();
   r.packing_reused = j.at("packing_reused").get<bool>();
   r.tool_version = j.at("tool_version").get<std::string>();
@@ -183,7 +182,7 @@ std::string Csv(const Study& study, const std::vector<RowRecord>& rows) {
   for (const auto& p : study.parameters) header.push_back(p);
   for (const char* c :
        {"status", "mean_Q_per_s", "discharge_time_s", "grains_out", "energy_closure", "wall_s",
-        "cpu_s", "particle_steps", "threads", "run_file", "stop_reason_or_error"})
+        "cpu_s", "particle_steps", "pieces", "threads", "run_file", "stop_reason_or_error"})
     header.emplace_back(c);
   std::string out;
   auto line = [&](const std::vector<std::string>& cells) {
@@ -198,12 +197,15 @@ std::string Csv(const Study& study, const std::vector<RowRecord>& rows) {
     for (const auto& p : study.parameters)
       cells.push_back(r.settings.count(p) ? r.settings.at(p) : "");
     const bool ran = r.status == RowStatus::kFinished;
-    cells.insert(
-        cells.end(),
-        {ToString(r.status), ran ? num(r.mean_Q_per_s) : "", ran ? num(r.discharge_time_s) : "",
-         ran ? num(r.grains_out) : "", ran ? num(r.energy_closure) : "", num(r.wall_s),
-         num(r.cpu_s), num(r.particle_steps), r.threads ? fmt::format("{}", r.threads) : "",
-         r.run_file, r.status == RowStatus::kFailed ? r.error : r.stop_reason});
+    // A failed row's cost is not known (its error replaced the summary); a pending one has none.
+    const bool costed = ran || r.status == RowStatus::kInterrupted;
+    cells.insert(cells.end(), {ToString(r.status), ran ? num(r.mean_Q_per_s) : "",
+                               ran ? num(r.discharge_time_s) : "", ran ? num(r.grains_out) : "",
+                               ran ? num(r.energy_closure) : "", costed ? num(r.wall_s) : "",
+                               costed ? num(r.cpu_s) : "", costed ? num(r.particle_steps) : "",
+                               costed && r.pieces ? fmt::format("{}", r.pieces) : "",
+                               r.threads ? fmt::format("{}", r.threads) : "", r.run_file,
+                               r.status == RowStatus::kFailed ? r.error : r.stop_reason});
     line(cells);
   }
   return out;
@@ -309,8 +311,9 @@ std::vector<parallel::Job> Jobs(const Study& study, const SweepOptions& o,
 void Report(const RowRecord& r, std::size_t done, std::size_t total, unsigned worker) {
   const std::string at = fmt::format("[{}/{}] {} (worker {})", done, total, r.name, worker);
   if (r.status == RowStatus::kFinished)
-    fmt::print("{}: finished in {:.0f} s: mean Q = {:.4g} grains/s, {:.3f} s of discharge; {}\n",
-               at, r.wall_s, r.mean_Q_per_s, r.discharge_time_s, r.stop_reason);
+    fmt::print("{}: finished in {:.0f} s{}: mean Q = {:.4g} grains/s, {:.3f} s of discharge; {}\n",
+               at, r.wall_s, r.pieces > 1 ? fmt::format(" ({} pieces)", r.pieces) : "",
+               r.mean_Q_per_s, r.discharge_time_s, r.stop_reason);
   else if (r.status == RowStatus::kFailed)
     fmt::print("{}: FAILED: {}\n", at, r.error);
   else
@@ -330,9 +333,8 @@ parallel::JobHandler RunRowHandler(const std::atomic<bool>* interrupt) {
   return [interrupt](const std::string& input) {
     const RowJob job = RowJob::Decode(input);
     int threads = 0;
-    const double cpu0 = ThreadCpuSeconds();
     const twin::SimulateSummary s = SimulateRow(job, interrupt, &threads);
-    return EncodeSummary(s, threads, threads == 1 ? ThreadCpuSeconds() - cpu0 : kNaN);
+    return EncodeSummary(s, threads);
   };
 }
 

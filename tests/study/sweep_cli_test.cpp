@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include "silotwin/core/timeseries.hpp"
 #include "silotwin/core/toml_reader.hpp"
+#include "silotwin/study/sweep.hpp"
 
 #include "support/cli_runner.hpp"
 
@@ -166,6 +167,27 @@ TEST(SweepCli, AKilledAndAnInterruptedSweepResumeToTheSameRuns) {
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(FinishedRows(dir.path()), 4u);
   ExpectSameRuns(ref.path(), dir.path());
+
+  // The summary books each run's whole cost: the interrupted row's in its two pieces, whose
+  // particle-steps add up to the uninterrupted run's exactly (where both settled their packing
+  // or both reused it: the row killed by SIGKILL may have left its packing behind).
+  const study::SweepSummary a = study::ReadSummary(ref.path()), b = study::ReadSummary(dir.path());
+  ASSERT_EQ(a.rows.size(), 4u);
+  ASSERT_EQ(b.rows.size(), 4u);
+  int resumed = 0;
+  for (std::size_t i = 0; i < 4; ++i) {
+    SCOPED_TRACE(b.rows[i].name);
+    EXPECT_EQ(a.rows[i].pieces, 1);
+    EXPECT_TRUE(b.rows[i].pieces == 1 || b.rows[i].pieces == 2) << b.rows[i].pieces;
+    resumed += b.rows[i].pieces == 2 ? 1 : 0;
+    EXPECT_GT(b.rows[i].particle_steps, 0);
+    EXPECT_GT(b.rows[i].cpu_s, 0);  // one thread per run: its own CPU time
+    EXPECT_GT(b.rows[i].wall_s, 0);
+    if (a.rows[i].packing_reused == b.rows[i].packing_reused) {
+      EXPECT_EQ(a.rows[i].particle_steps, b.rows[i].particle_steps);
+    }
+  }
+  EXPECT_EQ(resumed, 1) << "the row SIGTERM interrupted";
 }
 
 TEST(SweepCli, TwoMpiRanksMakeTheLocalPoolsRunsAndARankThatDiesLosesOnlyItsRow) {

@@ -84,7 +84,8 @@ TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
     exact_dissipation_ = exact;
     const std::string whole = exact ? "whole_exact.h5" : "whole.h5";
     const std::string cut_file = exact ? "cut_exact.h5" : "cut.h5";
-    ASSERT_TRUE(Run(scene, whole).finished);
+    const SimulateSummary first = Run(scene, whole);
+    ASSERT_TRUE(first.finished);
     // Interrupt during the discharge (the fill takes about 0.07 s), then resume.
     const SimulateSummary cut =
         Run(scene, cut_file, Series(whole).numbers.at("fill_time_s") + 0.03);
@@ -96,6 +97,21 @@ TEST_F(SimulateTest, InterruptedRunResumesBitExactly) {
     const SimulateSummary resumed = Run(scene, cut_file, std::nullopt, true);
     ASSERT_TRUE(resumed.finished);
     EXPECT_FALSE(std::filesystem::exists(ResumeFileFor(dir_ / cut_file)));
+    // The whole run's cost, over its two pieces: the piston's and the discharge's particle-steps
+    // of the uninterrupted run exactly (the cut run settled nothing: it reused the packing), the
+    // first piece's time to its saved state and this one's.
+    EXPECT_EQ(cut.run.pieces, 1);
+    EXPECT_EQ(resumed.run.pieces, 2);
+    EXPECT_EQ(first.run.pieces, 1);
+    EXPECT_EQ(first.run.particle_steps, first.settle.particle_steps + first.piston.particle_steps +
+                                            first.discharge.particle_steps);
+    EXPECT_EQ(resumed.run.particle_steps,
+              first.piston.particle_steps + first.discharge.particle_steps);
+    EXPECT_EQ(cut.run.particle_steps + resumed.discharge.particle_steps,
+              resumed.run.particle_steps);
+    EXPECT_GE(resumed.run.wall_s - resumed.wall_s, cut.wall_s);  // saved after its summary
+    EXPECT_LT(resumed.run.wall_s - resumed.wall_s, cut.wall_s + 5.0);
+    EXPECT_GE(resumed.run.cpu_s, cut.run.cpu_s);
     const silotwin::Run a = Series(whole), b = Series(cut_file);
     ExpectSameSeries(a, b, "resumed");
     EXPECT_GT(a.at("W_D_W").values.back(), 0) << "the tallies should run";

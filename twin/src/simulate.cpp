@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <limits>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -74,12 +75,21 @@ void Simulation::step() {
 
 void Simulation::book_wall_time() {
   const Clock::time_point now = Clock::now();
-  const double cpu = ProcessCpuSeconds();
+  const double cpu = cpu_seconds();
   PhaseCost& c = cost_[std::min(static_cast<int>(b_.phase), 2)];
   c.wall_s += std::chrono::duration<double>(now - phase_clock_).count();
   c.cpu_s += cpu - phase_cpu_s_;
   phase_clock_ = now;
   phase_cpu_s_ = cpu;
+}
+
+RunCost Simulation::run_cost(double wall_s) const {
+  RunCost c = earlier_;
+  c.pieces = earlier_.pieces < 0 ? 0 : earlier_.pieces + 1;
+  c.wall_s += wall_s;
+  c.cpu_s += cpu_seconds() - start_cpu_s_;
+  for (const PhaseCost& p : cost_) c.particle_steps += p.particle_steps;
+  return c;
 }
 
 void Simulation::start_fresh() {
@@ -236,6 +246,12 @@ void Simulation::save_resume(const std::filesystem::path& file) const {
   root.set_attr("stop_reason", stop_reason_);
   WriteEngineState(root.create_group("engine"), t_.engine.save_state());
   WriteBookkeeping(root.create_group("bookkeeping"), b_);
+  const RunCost cost = run_cost(std::chrono::duration<double>(Clock::now() - start_).count());
+  const h5::Group cost_group = root.create_group("run_cost");
+  cost_group.set_attr("pieces", static_cast<double>(cost.pieces));
+  cost_group.set_attr("wall_s", cost.wall_s);
+  cost_group.set_attr("cpu_s", cost.cpu_s);
+  cost_group.set_attr("particle_steps", cost.particle_steps);
   const h5::Group rec = root.create_group("recorder");
   WriteSamples(rec.create_group("samples"), rec_.samples());
   rec.write("crossings", rec_.crossings());
@@ -263,6 +279,15 @@ void Simulation::load_resume() {
                     file.string()));
   t_.engine.restore_state(ReadEngineState(root.open_group("engine")));
   b_ = ReadBookkeeping(root.open_group("bookkeeping"));
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  earlier_ = {-1, nan, nan, nan};  // a resume file that did not record it
+  if (root.has("run_cost")) {
+    const h5::Group g = root.open_group("run_cost");
+    earlier_.pieces = static_cast<int>(g.double_attr("pieces").value_or(-1));
+    earlier_.wall_s = g.double_attr("wall_s").value_or(nan);
+    earlier_.cpu_s = g.double_attr("cpu_s").value_or(nan);
+    earlier_.particle_steps = g.double_attr("particle_steps").value_or(nan);
+  }
   const h5::Group rec = root.open_group("recorder");
   rec_.restore(ReadSamples(rec.open_group("samples")), rec.read_doubles("crossings"));
   snapshots_.restore(ReadSnapshotEntries(rec.open_group("snapshots")));
@@ -294,7 +319,7 @@ void Simulation::checkpoint_if_due() {
 
 SimulateSummary Simulation::run() {
   phase_clock_ = Clock::now();  // the insertion is the fill's, the loading the phase's it resumes
-  phase_cpu_s_ = ProcessCpuSeconds();
+  start_cpu_s_ = phase_cpu_s_ = cpu_seconds();
   if (o_.resume)
     load_resume();
   else
@@ -344,6 +369,7 @@ SimulateSummary Simulation::summary(bool finished) {
   }
   sum.closure_error = o_.energy_balance ? balance().closure_error() : std::nan("");
   sum.wall_s = std::chrono::duration<double>(Clock::now() - start_).count();
+  sum.run = run_cost(sum.wall_s);
   const double particle_steps =
       sum.settle.particle_steps + sum.piston.particle_steps + sum.discharge.particle_steps;
   sum.particle_steps_per_s = sum.wall_s > 0 ? particle_steps / sum.wall_s : 0;

@@ -54,6 +54,9 @@ class Simulation {
   void step();
   // Wall time of the phase now running, booked when it ends or the run stops.
   void book_wall_time();
+  double cpu_seconds() const { return CpuSeconds(o_.cpu_clock); }
+  // The whole run's cost up to now: the earlier invocations' (from the resume file) and this one's.
+  RunCost run_cost(double wall_s) const;
 
   // ---- the discharge (discharge.cpp) ----
   bool discharge();
@@ -81,7 +84,11 @@ class Simulation {
   // this invocation's accounting
   PhaseCost cost_[3];  // settle, piston, discharge
   Clock::time_point start_ = Clock::now(), phase_clock_ = Clock::now();
-  double phase_cpu_s_ = 0;  // ProcessCpuSeconds() when the phase's booking began
+  double start_cpu_s_ = 0;  // cpu_seconds() when the run began
+  double phase_cpu_s_ = 0;  // cpu_seconds() when the phase's booking began
+  // What the invocations before this one cost (a resumed run; none for a fresh one). pieces -1:
+  // the resume file did not record it.
+  RunCost earlier_{0, 0, 0, 0};
   double engine_bytes_ = 0;
   double checkpoint_period_s_ = 0;
   Clock::time_point last_checkpoint_ = Clock::now();

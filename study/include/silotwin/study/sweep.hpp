@@ -46,10 +46,15 @@ struct RowRecord {
   double discharge_time_s = 0;
   double grains_out = 0;
   double energy_closure = 0;  // |in - out| / in (NaN without the energy balance)
-  double wall_s = 0;          // of the invocation that finished it (a resumed run: its last part)
-  // What the run cost: engine particle-steps, and CPU seconds (NaN unless it ran one thread).
+  // What the run cost, over every invocation that made it (twin::RunCost: an interrupted run's
+  // earlier pieces to the state each saved): wall seconds, engine particle-steps, and CPU seconds
+  // (NaN unless it ran one thread); pieces 1 for a run in one, 0 where an earlier piece's cost
+  // was not recorded (then the figures are NaN, or, in a summary from a build before 21 Dec
+  // 2026, the last piece's alone).
+  double wall_s = 0;
   double cpu_s = 0;
   double particle_steps = 0;
+  int pieces = 0;
   int threads = 0;
   bool packing_reused = false;
   std::string tool_version;

@@ -44,11 +44,16 @@ namespace silotwin::twin {
 // that the rows of one material keep starting from one packing.
 enum class PackingScope { kThisBuild, kAnyBuild };
 
+// The CPU time a run books: its process's (all threads), or the calling thread's alone, for a
+// one-thread run that shares its process with others (a sweep's local pool).
+enum class CpuClock { kProcess, kThread };
+
 struct SimulateOptions {
   std::filesystem::path output;              // RUN.h5 (snapshots: RUN.xdmf, RUN.snapshots/)
   std::optional<std::filesystem::path> csv;  // CSV export of the series
   std::filesystem::path packing_cache;       // folder of settled packings
   PackingScope packing_scope = PackingScope::kThisBuild;
+  CpuClock cpu_clock = CpuClock::kProcess;
   bool resume = false;                           // continue from RUN.h5.resume
   const std::atomic<bool>* interrupt = nullptr;  // polled every step: save state and stop
   // Behave as if interrupted once this much simulated time (fill included) has passed (tests).
@@ -82,6 +87,15 @@ struct PhaseCost {
   double particle_steps_per_cpu_s() const { return cpu_s > 0 ? particle_steps / cpu_s : 0; }
 };
 
+// The whole run over every invocation that made it: those interrupted before (each to the state
+// it saved, which its successor went on from) and this one. A run killed without warning loses
+// the work after its last checkpoint, and with it that work's cost. NaN, and pieces 0, where an
+// earlier invocation did not record its cost (a resume file from a build before 21 Dec 2026).
+struct RunCost {
+  int pieces = 1;  // invocations: 1 for a run in one piece
+  double wall_s = 0, cpu_s = 0, particle_steps = 0;
+};
+
 struct SimulateSummary {
   bool finished = false;  // false: interrupted, state saved for --resume
   std::string stop_reason;
@@ -96,6 +110,7 @@ struct SimulateSummary {
   double wall_s = 0;         // this invocation
   double particle_steps_per_s = 0;
   PhaseCost settle, piston, discharge;  // this invocation's share of each phase
+  RunCost run;                          // the whole run, this invocation and those before it
   double engine_bytes_per_parcel = 0;   // Engine::allocated_bytes over the parcels, at the opening
   double checkpoint_period_s = 0;       // 0: no checkpoints
   int checkpoints = 0;                  // written by this invocation
