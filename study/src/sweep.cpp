@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <string_view>
 #include <utility>
 
@@ -61,30 +62,52 @@ struct RowJob {
   }
 };
 
-// The run's cost is the whole run's, over the invocations that made it. Its CPU time is known
-// only for a run of one thread: the engine runs a one-thread team on the thread that meets it,
-// whose clock then is the run's own, where the process's holds the other rows of a local pool.
+// A row's result on the wire: how it ended (kEnded), its figures, and the whole run's cost over
+// the invocations that made it. Its CPU time is known only for a run of one thread: the engine
+// runs a one-thread team on the thread that meets it, whose clock then is the run's own, where
+// the process's holds the other rows of a local pool.
+enum class Ended : std::uint64_t { kInterrupted = 0, kFinished = 1, kFailed = 2 };
+
+void EncodeCost(WireWriter& w, const twin::RunCost& cost, int threads) {
+  w.u64(static_cast<std::uint64_t>(threads)).f64(cost.particle_steps).f64(cost.wall_s);
+  w.f64(threads == 1 ? cost.cpu_s : kNaN).u64(static_cast<std::uint64_t>(cost.pieces));
+}
+
 std::string EncodeSummary(const twin::SimulateSummary& s, int threads) {
   WireWriter w;
-  w.u64(s.finished ? 1 : 0).str(s.stop_reason).f64(s.mean_Q_per_s).f64(s.t_end_s);
-  w.f64(s.grains_out).f64(s.closure_error).f64(s.run.wall_s).u64(s.packing_reused ? 1 : 0);
-  w.u64(static_cast<std::uint64_t>(threads)).f64(s.run.particle_steps);
-  w.f64(threads == 1 ? s.run.cpu_s : kNaN).u64(static_cast<std::uint64_t>(s.run.pieces));
+  w.u64(static_cast<std::uint64_t>(s.finished ? Ended::kFinished : Ended::kInterrupted));
+  w.str(s.stop_reason).f64(s.mean_Q_per_s).f64(s.t_end_s);
+  w.f64(s.grains_out).f64(s.closure_error).u64(s.packing_reused ? 1 : 0);
+  EncodeCost(w, s.run, threads);
+  return w.take();
+}
+
+// A run a watchdog (or the settle limit) stopped: its error, and what it had cost up to the state
+// it saved (unknown if it saved none).
+std::string EncodeFailure(const std::string& error, const std::optional<twin::RunCost>& cost,
+                          int threads) {
+  WireWriter w;
+  w.u64(static_cast<std::uint64_t>(Ended::kFailed)).str(error).f64(kNaN).f64(kNaN);
+  w.f64(kNaN).f64(kNaN).u64(0);
+  EncodeCost(w, cost.value_or(twin::RunCost{0, kNaN, kNaN, kNaN}), threads);
   return w.take();
 }
 
 void DecodeSummary(const std::string& bytes, RowRecord& r) {
   WireReader in(bytes);
-  r.status = in.u64() ? RowStatus::kFinished : RowStatus::kInterrupted;
-  r.stop_reason = in.str();
+  const auto ended = static_cast<Ended>(in.u64());
+  r.status = ended == Ended::kFinished ? RowStatus::kFinished
+             : ended == Ended::kFailed ? RowStatus::kFailed
+                                       : RowStatus::kInterrupted;
+  (ended == Ended::kFailed ? r.error : r.stop_reason) = in.str();
   r.mean_Q_per_s = in.f64();
   r.discharge_time_s = in.f64();
   r.grains_out = in.f64();
   r.energy_closure = in.f64();
-  r.wall_s = in.f64();
   r.packing_reused = in.u64() != 0;
   r.threads = static_cast<int>(in.u64());
   r.particle_steps = in.f64();
+  r.wall_s = in.f64();
   r.cpu_s = in.f64();
   r.pieces = static_cast<int>(in.u64());
   in.expect_end();
@@ -197,8 +220,7 @@ std::string Csv(const Study& study, const std::vector<RowRecord>& rows) {
     for (const auto& p : study.parameters)
       cells.push_back(r.settings.count(p) ? r.settings.at(p) : "");
     const bool ran = r.status == RowStatus::kFinished;
-    // A failed row's cost is not known (its error replaced the summary); a pending one has none.
-    const bool costed = ran || r.status == RowStatus::kInterrupted;
+    const bool costed = r.status != RowStatus::kPending;  // NaN where it is not known
     cells.insert(cells.end(), {ToString(r.status), ran ? num(r.mean_Q_per_s) : "",
                                ran ? num(r.discharge_time_s) : "", ran ? num(r.grains_out) : "",
                                ran ? num(r.energy_closure) : "", costed ? num(r.wall_s) : "",
@@ -315,7 +337,8 @@ void Report(const RowRecord& r, std::size_t done, std::size_t total, unsigned wo
                at, r.wall_s, r.pieces > 1 ? fmt::format(" ({} pieces)", r.pieces) : "",
                r.mean_Q_per_s, r.discharge_time_s, r.stop_reason);
   else if (r.status == RowStatus::kFailed)
-    fmt::print("{}: FAILED: {}\n", at, r.error);
+    fmt::print("{}: FAILED{}: {}\n", at,
+               std::isfinite(r.wall_s) ? fmt::format(" after {:.0f} s", r.wall_s) : "", r.error);
   else
     fmt::print("{}: interrupted; its state is saved and the next sweep continues it\n", at);
   std::fflush(stdout);
@@ -333,8 +356,13 @@ parallel::JobHandler RunRowHandler(const std::atomic<bool>* interrupt) {
   return [interrupt](const std::string& input) {
     const RowJob job = RowJob::Decode(input);
     int threads = 0;
-    const twin::SimulateSummary s = SimulateRow(job, interrupt, &threads);
-    return EncodeSummary(s, threads);
+    try {
+      const twin::SimulateSummary s = SimulateRow(job, interrupt, &threads);  // sets threads
+      return EncodeSummary(s, threads);
+    } catch (const RunError& e) {
+      return EncodeFailure(e.what(), twin::SavedRunCost(twin::WatchdogFileFor(job.output)),
+                           threads);
+    }
   };
 }
 
@@ -380,9 +408,11 @@ SweepOutcome RunSweep(const Study& study, const SweepOptions& o, parallel::JobPo
         r.tool_version = Version();
         if (result.status == parallel::JobStatus::kDone) {
           DecodeSummary(result.output, r);
-        } else {
+        } else {  // the handler threw (bad input) or its rank died: its cost is not known
           r.status = RowStatus::kFailed;
           r.error = result.output;
+          r.wall_s = r.cpu_s = r.particle_steps = kNaN;
+          r.pieces = 0;
         }
         ++(r.status == RowStatus::kFinished ? outcome.finished
            : r.status == RowStatus::kFailed ? outcome.failed

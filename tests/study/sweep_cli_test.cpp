@@ -229,6 +229,16 @@ TEST(SweepCli, AFailedRowIsRecordedWithItsErrorAndTheOthersGoOn) {
   const std::string csv((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_TRUE(std::regex_search(csv, std::regex("settle0.001,.*,failed,.*did not settle"))) << csv;
   EXPECT_TRUE(std::regex_search(csv, std::regex("settle2,.*,finished,[0-9.e+]+,"))) << csv;
+  // The failed row's cost, up to the state it saved when it stopped: one piece, its settling.
+  const study::SweepSummary summary = study::ReadSummary(dir / "out");
+  ASSERT_EQ(summary.rows.size(), 2u);
+  const study::RowRecord& failed = summary.rows[1];
+  ASSERT_EQ(failed.name, "settle0.001");
+  EXPECT_EQ(failed.status, study::RowStatus::kFailed);
+  EXPECT_EQ(failed.pieces, 1);
+  EXPECT_GT(failed.particle_steps, 0);
+  EXPECT_LT(failed.particle_steps, summary.rows[0].particle_steps);
+  EXPECT_GT(failed.wall_s, 0);
 }
 
 TEST(SweepCli, ABadStudyIsBadInputNamingItsKey) {

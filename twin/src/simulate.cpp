@@ -49,6 +49,16 @@ double CheckpointPeriod_s(const Scene& s, const SimulateOptions& o) {
   return projected_s > 60 * kAutoCheckpointAboveMin ? 60 * kAutoCheckpointMin : 0;
 }
 
+// What a state file says the run had cost up to it (Simulation::save_resume).
+std::optional<RunCost> ReadRunCost(const h5::Group& root) {
+  if (!root.has("run_cost")) return std::nullopt;
+  const h5::Group g = root.open_group("run_cost");
+  const auto pieces = g.double_attr("pieces"), wall = g.double_attr("wall_s"),
+             cpu = g.double_attr("cpu_s"), steps = g.double_attr("particle_steps");
+  if (!pieces || !wall || !cpu || !steps) return std::nullopt;
+  return RunCost{static_cast<int>(*pieces), *wall, *cpu, *steps};
+}
+
 }  // namespace
 
 Simulation::Simulation(const Scene& scene, const SimulateOptions& options)
@@ -85,7 +95,8 @@ void Simulation::book_wall_time() {
 
 RunCost Simulation::run_cost(double wall_s) const {
   RunCost c = earlier_;
-  c.pieces = earlier_.pieces < 0 ? 0 : earlier_.pieces + 1;
+  // 0 (unknown) once any piece before did not record its cost
+  c.pieces = !o_.resume ? 1 : earlier_.pieces > 0 ? earlier_.pieces + 1 : 0;
   c.wall_s += wall_s;
   c.cpu_s += cpu_seconds() - start_cpu_s_;
   for (const PhaseCost& p : cost_) c.particle_steps += p.particle_steps;
@@ -236,6 +247,15 @@ void Simulation::write_outputs(const std::string& status) const {
   if (o_.csv) WriteCsv(*o_.csv, run);
 }
 
+std::optional<RunCost> SavedRunCost(const std::filesystem::path& state_file) {
+  if (!PathExists(state_file)) return std::nullopt;
+  try {
+    return ReadRunCost(h5::H5File::Open(state_file).root());
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
 void Simulation::save_resume(const std::filesystem::path& file) const {
   h5::H5File f = h5::H5File::Create(file);
   const h5::Group root = f.root();
@@ -280,14 +300,7 @@ void Simulation::load_resume() {
   t_.engine.restore_state(ReadEngineState(root.open_group("engine")));
   b_ = ReadBookkeeping(root.open_group("bookkeeping"));
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  earlier_ = {-1, nan, nan, nan};  // a resume file that did not record it
-  if (root.has("run_cost")) {
-    const h5::Group g = root.open_group("run_cost");
-    earlier_.pieces = static_cast<int>(g.double_attr("pieces").value_or(-1));
-    earlier_.wall_s = g.double_attr("wall_s").value_or(nan);
-    earlier_.cpu_s = g.double_attr("cpu_s").value_or(nan);
-    earlier_.particle_steps = g.double_attr("particle_steps").value_or(nan);
-  }
+  earlier_ = ReadRunCost(root).value_or(RunCost{0, nan, nan, nan});  // 0: not recorded
   const h5::Group rec = root.open_group("recorder");
   rec_.restore(ReadSamples(rec.open_group("samples")), rec.read_doubles("crossings"));
   snapshots_.restore(ReadSnapshotEntries(rec.open_group("snapshots")));

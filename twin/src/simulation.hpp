@@ -86,7 +86,7 @@ class Simulation {
   Clock::time_point start_ = Clock::now(), phase_clock_ = Clock::now();
   double start_cpu_s_ = 0;  // cpu_seconds() when the run began
   double phase_cpu_s_ = 0;  // cpu_seconds() when the phase's booking began
-  // What the invocations before this one cost (a resumed run; none for a fresh one). pieces -1:
+  // What the invocations before this one cost (a resumed run; none for a fresh one). pieces 0:
   // the resume file did not record it.
   RunCost earlier_{0, 0, 0, 0};
   double engine_bytes_ = 0;

@@ -47,10 +47,10 @@ struct RowRecord {
   double grains_out = 0;
   double energy_closure = 0;  // |in - out| / in (NaN without the energy balance)
   // What the run cost, over every invocation that made it (twin::RunCost: an interrupted run's
-  // earlier pieces to the state each saved): wall seconds, engine particle-steps, and CPU seconds
-  // (NaN unless it ran one thread); pieces 1 for a run in one, 0 where an earlier piece's cost
-  // was not recorded (then the figures are NaN, or, in a summary from a build before 21 Dec
-  // 2026, the last piece's alone).
+  // earlier pieces to the state each saved; a failed run's to the state its watchdog saved):
+  // wall seconds, engine particle-steps, and CPU seconds (NaN unless it ran one thread); pieces 1
+  // for a run in one, 0 where a piece's cost was not recorded (then the figures are NaN, or, in a
+  // summary from a build before 21 Dec 2026, the last piece's alone).
   double wall_s = 0;
   double cpu_s = 0;
   double particle_steps = 0;

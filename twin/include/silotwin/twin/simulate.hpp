@@ -138,5 +138,8 @@ std::filesystem::path ResumeFileFor(const std::filesystem::path& output);
 // file's format (engine state under /engine); the series so far, if the discharge had started, is
 // in the output with info status "watchdog".
 std::filesystem::path WatchdogFileFor(const std::filesystem::path& output);
+// What the run had cost up to the state saved in `state_file` (a resume or watchdog file); nothing
+// if the file is missing, unreadable or from a build that did not record it.
+std::optional<RunCost> SavedRunCost(const std::filesystem::path& state_file);
 
 }  // namespace silotwin::twin
