@@ -62,7 +62,7 @@ struct RowJob {
   }
 };
 
-// A row's result on the wire: how it ended (kEnded), its figures, and the whole run's cost over
+// A row's result on the wire: how it ended (Ended), its figures, and the whole run's cost over
 // the invocations that made it. Its CPU time is known only for a run of one thread: the engine
 // runs a one-thread team on the thread that meets it, whose clock then is the run's own, where
 // the process's holds the other rows of a local pool.
