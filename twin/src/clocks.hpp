@@ -19,6 +19,5 @@ inline double CpuSeconds(CpuClock clock = CpuClock::kProcess) {
                 &t);
   return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
-inline double ProcessCpuSeconds() { return CpuSeconds(CpuClock::kProcess); }
 
 }  // namespace silotwin::twin

@@ -164,10 +164,10 @@ void WriteCachedSpeed(const EngineSpeed& sp) {
 // Particle-steps per second of wall time and of CPU time, over `steps` steps of the engine.
 std::pair<double, double> Rates(dem::Engine& e, int steps) {
   const auto start = Clock::now();
-  const double cpu0 = ProcessCpuSeconds();
+  const double cpu0 = CpuSeconds();
   for (int k = 0; k < steps; ++k) e.step();
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  const double cpu = ProcessCpuSeconds() - cpu0;
+  const double cpu = CpuSeconds() - cpu0;
   const double work = static_cast<double>(e.size()) * steps;
   const double huge = std::numeric_limits<double>::max();
   return {wall > 0 ? work / wall : huge, cpu > 0 ? work / cpu : huge};
