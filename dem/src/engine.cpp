@@ -396,4 +396,14 @@ double Engine::gravitational_potential_J() const {
 std::size_t Engine::listed_pairs() const { return impl_->neighbour.size(); }
 std::uint64_t Engine::list_rebuilds() const { return impl_->rebuilds; }
 
+double Engine::skin_used() const {
+  const Impl& m = *impl_;
+  if (m.list_dirty) return 1.0;
+  double max_d2 = 0;
+  for (std::size_t i = 0; i < m.x.size(); ++i)
+    max_d2 = std::max(max_d2, Norm2(m.x[i] - m.x_ref[i]));
+  const double max_d = std::sqrt(max_d2);
+  return std::max(2 * max_d, max_d + m.wall_moved) / m.settings.skin_m;
+}
+
 }  // namespace silotwin::dem

@@ -15,7 +15,12 @@ namespace {
 
 using dem::Vec3;
 
-constexpr double kScan_s = 2e-5;           // crossings looked for this often (interpolated within)
+constexpr double kScan_s = 2e-5;  // crossings looked for this often (interpolated within)
+// Removing grains rebuilds the neighbour list, and through the orifice a grain leaves every few
+// steps: removed at once, they rebuilt the list at every scan (38 % of a discharge's time, perf).
+// So the fallen grains, free and a diameter below the base, fall on until the list has used this
+// much of its skin and would soon be rebuilt anyway (their own fall uses it up within ~100 steps).
+constexpr double kRemoveAtSkinUsed = 0.75;
 constexpr double kPistonStill_mm_s = 1.0;  // "landed": slower than this for [run] stall_s
 // "Landed" also when the piston's face is this many parcel diameters above the base: what is left
 // under it is the flat base's dead zone, two or three layers that hardly flow, and the whole load
@@ -50,7 +55,7 @@ bool Simulation::discharge() {
     accumulate_pressures();
     if (t_.engine.step_count() % scan_every == 0) {
       scan_crossings();
-      remove_fallen();
+      if (t_.engine.skin_used() >= kRemoveAtSkinUsed) remove_fallen();
     }
     if (since_open() + 1e-12 >= b_.next_sample_s) {
       scan_crossings();

@@ -369,6 +369,11 @@ class Engine {
   std::size_t listed_pairs() const;          // pairs in the Verlet list
   std::size_t contact_count() const;         // grain-grain pairs touching now
   std::uint64_t list_rebuilds() const;
+  // How much of the Verlet skin the motion since the last rebuild has used, as a fraction of what
+  // makes a step rebuild the list (the grains' largest displacement against half the skin, and
+  // with a moving wall the two together against the whole): 1 or more, the next step rebuilds.
+  // Removing grains rebuilds the list too, so a caller can wait with it until this is near 1.
+  double skin_used() const;
   // Bytes held by the engine's arrays (capacity), for the memory-per-grain figure.
   std::size_t allocated_bytes() const;
   // The Verlet list as pairs of ids (i < j by index order of the list), for tests.
