@@ -191,22 +191,27 @@ void CheckStoppedState(const Engine& e, const std::string& msg, Engine& fresh,
 constexpr double kRestKe = 1e-12;
 
 // Runs until the KE per grain is below kRestKe (not before 0.03 s, the lattice's fall) or for
-// `max_s`; returns the wall forces (N, z) averaged over the last 2,000 steps after that, keyed by
-// wall index, and the piston's contact force last.
+// `max_s`; returns the wall forces (N, z) averaged over 2,000 steps after that, keyed by wall
+// index, and the piston's contact force last. A pile that moves again during those steps (a
+// grain slipping: the settled pile stirs itself up to ~5e-12 J, seen with the AVX-512 build)
+// settles on and is averaged again, so the forces are a pile's at rest.
 std::vector<double> Settle(Engine& e, double max_s) {
-  while (e.time_s() < max_s) {
-    e.run(500);
-    if (e.kinetic_energy_J() / static_cast<double>(e.size()) < kRestKe && e.time_s() > 0.03) break;
+  const auto at_rest = [&] {
+    return e.kinetic_energy_J() / static_cast<double>(e.size()) < kRestKe && e.time_s() > 0.03;
+  };
+  std::vector<double> mean;
+  while (true) {
+    while (e.time_s() < max_s && !at_rest()) e.run(500);
+    mean.assign(e.wall_count() + 1, 0.0);
+    const int n = 2000;
+    for (int k = 0; k < n; ++k) {
+      e.step();
+      for (std::size_t w = 0; w < e.wall_count(); ++w)
+        mean[w] += e.wall_force(static_cast<int>(w)).z / n;
+      if (e.wall_count() > 2) mean.back() += e.body(0).contact_force_N / n;
+    }
+    if (at_rest() || e.time_s() >= max_s) return mean;
   }
-  std::vector<double> mean(e.wall_count() + 1, 0.0);
-  const int n = 2000;
-  for (int k = 0; k < n; ++k) {
-    e.step();
-    for (std::size_t w = 0; w < e.wall_count(); ++w)
-      mean[w] += e.wall_force(static_cast<int>(w)).z / n;
-    if (e.wall_count() > 2) mean.back() += e.body(0).contact_force_N / n;
-  }
-  return mean;
 }
 
 // ---- time step ----
