@@ -179,6 +179,54 @@ TEST(NeighbourList, EqualsBruteForceBeforeAndAfterRebuilds) {
   EXPECT_GE(checked_rebuilds, 5);
 }
 
+// skin_used() is the grains' largest displacement since the list was built over half the skin,
+// and a step rebuilds exactly when its drift takes that to 1 (the discharge removes its fallen
+// grains by it). Checked against positions kept by id at each rebuild, in a collapsing lattice.
+TEST(NeighbourList, SkinUsedIsTheDisplacementThatTriggersTheNextRebuild) {
+  Settings s;
+  s.gravity = {0, 0, -9.81};
+  s.skin_m = 0.3 * kR;
+  const Material m = Glass(0.9, 0.5);
+  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
+  Engine e(s);
+  const int mat = e.add_material(m);
+  const int n_side = 6;
+  const double a = 2.1 * kR;
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, 0.3, 11);
+  const auto positions_by_id = [&] {
+    std::map<GrainId, Vec3> p;
+    for (std::size_t i = 0; i < e.size(); ++i) p[e.ids()[i]] = e.positions()[i];
+    return p;
+  };
+  EXPECT_EQ(e.skin_used(), 1.0);  // no list yet: the first step builds it, before its drift
+  std::map<GrainId, Vec3> at_rebuild = positions_by_id();
+  e.step();
+  std::uint64_t rebuilds = e.list_rebuilds();
+  int rebuilt = 0, highest_before = 0;
+  for (int k = 0; k < 3000; ++k) {
+    const double before = e.skin_used();
+    e.step();
+    if (e.list_rebuilds() != rebuilds) {  // built after the drift: on the step's positions
+      rebuilds = e.list_rebuilds(), ++rebuilt;
+      at_rebuild = positions_by_id();
+      EXPECT_EQ(e.skin_used(), 0.0) << "step " << k;
+      highest_before += before > 0.9;  // the last step before the rebuild had used most of it
+      continue;
+    }
+    double max_d = 0;
+    for (std::size_t i = 0; i < e.size(); ++i)
+      max_d = std::max(max_d, Norm(e.positions()[i] - at_rebuild.at(e.ids()[i])));
+    EXPECT_NEAR(e.skin_used(), 2 * max_d / s.skin_m, 1e-9) << "step " << k;
+    ASSERT_LT(e.skin_used(), 1.0) << "step " << k << ": past the skin without a rebuild";
+  }
+  EXPECT_GE(rebuilt, 5);
+  EXPECT_GE(highest_before, rebuilt / 2);
+  // Removing grains rebuilds the list: nothing of the skin is used after it.
+  e.remove_grains_if([](const GrainView& g) { return g.id % 5 == 0; });
+  EXPECT_EQ(e.skin_used(), 0.0);
+}
+
 // An oblique grain-grain collision; a far grain either races (forcing list rebuilds and re-sorts
 // during the contact) or drifts slowly. The outcome depends on the tangential history, so it must
 // be the same in both runs.
