@@ -26,6 +26,7 @@ using testing::kR, testing::kRho;
 using testing::AddBox;
 using testing::AddLatticeGrains;
 using testing::CheckEnergyDrift;
+using testing::LatticeInABox;
 
 TEST(Energy, ElasticFrictionlessGasConservesEnergyShort) { CheckEnergyDrift(10000, 1e-3); }
 
@@ -141,21 +142,14 @@ TEST(NeighbourList, EqualsBruteForceBeforeAndAfterRebuilds) {
   s.gravity = {0, 0, -9.81};
   s.skin_m = 0.3 * kR;
   const Material m = Glass(0.9, 0.5);
-  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
-  Engine e(s);
-  const int mat = e.add_material(m);
   const int n_side = 9;  // 729 grains, dense: lattice gap 0.1 R
   const double a = 2.1 * kR;
-  AddBox(e, mat, n_side * a);
-  AddLatticeGrains(e, n_side, a, 0.3, 11);
+  Engine e = LatticeInABox(s, m, n_side, a, 0.3, 11);
   {
     // Before any motion: the first list, built at set-up.
     Settings still = s;
     still.gravity = {};
-    Engine frozen(still);
-    const int fm = frozen.add_material(m);
-    AddBox(frozen, fm, n_side * a);
-    AddLatticeGrains(frozen, n_side, a, 0.0, 11);
+    Engine frozen = LatticeInABox(still, m, n_side, a, 0.0, 11);
     frozen.step();
     EXPECT_EQ(Normalised(frozen.listed_pair_ids()), BruteForce(frozen, s.skin_m));
     EXPECT_GT(frozen.listed_pairs(), 500u);
@@ -186,14 +180,7 @@ TEST(NeighbourList, SkinUsedIsTheDisplacementThatTriggersTheNextRebuild) {
   Settings s;
   s.gravity = {0, 0, -9.81};
   s.skin_m = 0.3 * kR;
-  const Material m = Glass(0.9, 0.5);
-  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
-  Engine e(s);
-  const int mat = e.add_material(m);
-  const int n_side = 6;
-  const double a = 2.1 * kR;
-  AddBox(e, mat, n_side * a);
-  AddLatticeGrains(e, n_side, a, 0.3, 11);
+  Engine e = LatticeInABox(s, Glass(0.9, 0.5), 6, 2.1 * kR, 0.3, 11);
   const auto positions_by_id = [&] {
     std::map<GrainId, Vec3> p;
     for (std::size_t i = 0; i < e.size(); ++i) p[e.ids()[i]] = e.positions()[i];
@@ -276,14 +263,8 @@ TEST(NeighbourList, TangentialHistorySurvivesRebuilds) {
 TEST(Removal, KeepsEveryOtherGrainsHistory) {
   Settings s;
   s.skin_m = 0.2 * kR;
-  const Material m = Glass(0.5, 0.5);
-  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
-  Engine e(s);
-  const int mat = e.add_material(m);
   const int n_side = 6;
-  const double a = 2.2 * kR;
-  AddBox(e, mat, n_side * a);
-  AddLatticeGrains(e, n_side, a, 0.05, 5);
+  Engine e = LatticeInABox(s, Glass(0.5, 0.5), n_side, 2.2 * kR, 0.05, 5);
   e.set_gravity({0, 0, -200.0});  // 20 g: the lattice collapses into a pile within ~8 ms
   e.run(8000);
   std::map<std::pair<GrainId, GrainId>, Vec3> springs;
@@ -400,13 +381,7 @@ Engine PileScene(int threads) {
   Settings s;
   s.skin_m = 0.2 * kR;
   s.threads = threads;
-  const Material m = Glass(0.7, 0.5);
-  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kR, kRho);
-  Engine e(s);
-  const int mat = e.add_material(m);
-  AddBox(e, mat, 8 * 2.2 * kR);
-  AddLatticeGrains(e, 8, 2.2 * kR, 0.2, 9);
-  return e;
+  return LatticeInABox(s, Glass(0.7, 0.5), 8, 2.2 * kR, 0.2, 9);
 }
 
 TEST(Checkpoint, ResumesBitExactlyAndThreadsReproduce) {

@@ -64,6 +64,18 @@ inline void AddLatticeGrains(Engine& e, int n_side, double a, double v, unsigned
       }
 }
 
+// n_side^3 lattice grains (AddLatticeGrains) of one material in a closed box (AddBox) of side
+// n_side a, the step at 0.15 of the smallest grain's Rayleigh time.
+inline Engine LatticeInABox(Settings s, const Material& m, int n_side, double a, double v,
+                            unsigned seed) {
+  s.dt_s = 0.15 * RayleighTime(m, 0.8 * kTestRadius, kTestDensity);
+  Engine e(s);
+  const int mat = e.add_material(m);
+  AddBox(e, mat, n_side * a);
+  AddLatticeGrains(e, n_side, a, v, seed);
+  return e;
+}
+
 inline double ElasticGasEnergy(const Engine& e) {
   return e.kinetic_energy_J() + e.tallies().elastic_normal_J + e.tallies().elastic_tangential_J;
 }
