@@ -31,10 +31,12 @@ void ThreadTeam::Await(const std::atomic<std::uint32_t>& a, std::uint32_t old) {
     if (a.load(std::memory_order_acquire) != old) return;
     Pause();
   }
-  const auto until = std::chrono::steady_clock::now() + kYieldFor;
+  const auto until = std::chrono::steady_clock::now() + kSpinFor;
   while (std::chrono::steady_clock::now() < until) {
-    if (a.load(std::memory_order_acquire) != old) return;
-    std::this_thread::yield();
+    for (int k = 0; k < 64; ++k) {  // the clock is read every 64 pauses, not at each
+      if (a.load(std::memory_order_acquire) != old) return;
+      Pause();
+    }
   }
   while (a.load(std::memory_order_acquire) == old) a.wait(old, std::memory_order_acquire);
 }

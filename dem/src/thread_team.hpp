@@ -5,10 +5,13 @@
 // Why not OpenMP: a step has a few short passes separated by waits of microseconds. OpenMP's
 // passive waiting puts a waiting thread to sleep at once, and on a virtual machine waking an idle
 // core costs tens of microseconds per wait (2 threads gave 1.4x of 1); its active waiting spins
-// for milliseconds, which on a shared, loaded machine takes the core from the thread being
-// waited for (8x slower). A member here waits by spinning briefly, then spinning while yielding
-// the core to anything else runnable (as MPI's yield_when_idle does), and sleeps (a futex, by
-// std::atomic::wait) only after kYieldFor: fast on a quiet machine, fair on a loaded one.
+// for milliseconds. A member here spins (with the pause instruction) for up to kSpinFor, then
+// sleeps on a futex (std::atomic::wait) until it is woken.
+// It does not yield while it waits: on a loaded machine sched_yield hands the core to another
+// process for the rest of that process's time slice (milliseconds), at nearly every wait. A forced
+// test run on 2 threads beside two busy processes took 108 s of wall time for 14 CPU-s when the team
+// yielded for 200 us before sleeping, and 9 to 11 s (8 to 11 CPU-s) when it spins for 250 us
+// instead; a sleeping member is woken at once by the futex, ahead of the busier process.
 #pragma once
 
 #include <atomic>
@@ -33,7 +36,7 @@ class ThreadTeam {
   }
   void barrier();
 
-  static constexpr std::chrono::microseconds kYieldFor{200};
+  static constexpr std::chrono::microseconds kSpinFor{250};
 
  private:
   using Call = void (*)(void*, int);
