@@ -9,6 +9,7 @@
 
 #include "silotwin/dem/engine.hpp"
 #include "silotwin/dem/packing.hpp"
+#include "support/sanitizers.hpp"
 #include "test_scenes.hpp"
 
 namespace silotwin::dem {
@@ -267,6 +268,7 @@ TEST(BalanceDissipation, AgreesWithTheExactTallyOnAForcedSilo) {
 // The LIGGGHTS anchor scene (its settled packing of 15,000 grains, data_samples/scenes, in the
 // 20 mm silo with the 6 mm orifice open, dt = 2e-6 s): the first 2,000 steps of the discharge.
 TEST(BalanceDissipation, AgreesWithTheExactTallyOnTheAnchorScene) {
+  SILOTWIN_SKIP_UNDER_SANITIZERS("BalanceDissipation.AgreesWithTheExactTallyOnAForcedSilo");
   const auto spheres = ReadPacking(std::string(SILOTWIN_SOURCE_DIR) +
                                    "/data_samples/scenes/liggghts_packing_mu0.5.xyzr");
   auto make = [&](TallyMode mode) {

@@ -16,6 +16,7 @@
 #include "silotwin/core/error.hpp"
 #include "silotwin/twin/deposition.hpp"
 #include "simulate_fixture.hpp"
+#include "support/sanitizers.hpp"
 
 namespace silotwin::twin {
 namespace {
@@ -173,6 +174,7 @@ TEST(Deposition, TheSeedDecidesThePackingAndNothingElse) {
 // rebound), into a column of the same packing fraction, which flows at the same rate (within
 // three standard errors of the two block-averaged rates).
 TEST_F(SimulateTest, DepositedColumnSettlesSoonerAndFlowsLikeTheLatticeOne) {
+  SILOTWIN_SKIP_UNDER_SANITIZERS("the Deposition tests (the fill) and the other SimulateTest runs");
   SceneOptions o;
   o.fill_mm = 10;
   o.duration_s = 0.2;

@@ -13,11 +13,13 @@
 
 #include "forced_fixture.hpp"
 #include "silotwin/core/error.hpp"
+#include "support/sanitizers.hpp"
 
 namespace silotwin::twin {
 namespace {
 
 TEST_F(SimulateTest, ForcedDischargeOfAShortColumnRaisesTheBottomPressure) {
+  SILOTWIN_SKIP_UNDER_SANITIZERS("SimulateTest.InterruptedRunResumesBitExactly (a forced run)");
   ForcedOptions o;
   o.fill_mm = 12;
   o.overweight_g = 10.5;
@@ -52,6 +54,9 @@ TEST_F(SimulateTest, ForcedDischargeOfAShortColumnRaisesTheBottomPressure) {
 // within 4 sigma of the dead zone's count noise (sd ~ sqrt(2 x grains left)). Measured (Release,
 // 2026-12-20): 1524 parcels; 1 thread 1223 out, Q 3210 /s; 2 threads 1214 out, Q 3112 /s.
 TEST_F(SimulateTest, ThreadedForcedDischargeRepeatsBitExactlyAndAgreesAcrossThreadCounts) {
+  SILOTWIN_SKIP_UNDER_SANITIZERS(
+      "SimulateTest.InterruptedRunResumesBitExactly (a forced run on 2 threads) and "
+      "Checkpoint.ResumesBitExactlyAndThreadsReproduce");
   ForcedOptions o;
   o.fill_mm = 12;
   o.overweight_g = 10.5;
