@@ -27,17 +27,13 @@ ThreadTeam::~ThreadTeam() {
 }
 
 void ThreadTeam::Await(const std::atomic<std::uint32_t>& a, std::uint32_t old) {
-  for (int k = 0; k < 256; ++k) {
-    if (a.load(std::memory_order_acquire) != old) return;
-    Pause();
-  }
   const auto until = std::chrono::steady_clock::now() + kSpinFor;
-  while (std::chrono::steady_clock::now() < until) {
+  do {
     for (int k = 0; k < 64; ++k) {  // the clock is read every 64 pauses, not at each
       if (a.load(std::memory_order_acquire) != old) return;
       Pause();
     }
-  }
+  } while (std::chrono::steady_clock::now() < until);
   while (a.load(std::memory_order_acquire) == old) a.wait(old, std::memory_order_acquire);
 }
 
