@@ -127,10 +127,13 @@ void Engine::Impl::rebuild(const std::vector<std::uint8_t>* keep) {
   counts_valid = false;
   ++rebuilds;
   list_dirty = false;
-#ifdef __GLIBC__
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
   // The old list's pages go back to the system now: glibc keeps freed heap memory (its mmap
   // threshold grows to the size of freed arrays), so without this the process would hold the
   // old and the new list of every rebuild (RSS growing towards twice the engine's arrays).
+  // Not under AddressSanitizer: its allocator replaces glibc's, whose heap is then never set up,
+  // and the first malloc_trim sets it up unlocked, so two sweep workers trimming at once crash
+  // (a SEGV in mtrim, or glibc's arena assertion when a worker ends).
   malloc_trim(0);
 #endif
 }
